@@ -1,0 +1,26 @@
+"""Test configuration: float64 everywhere (stability is decided near |lambda| = 1)."""
+
+import jax
+import numpy as np
+import pytest
+
+jax.config.update("jax_enable_x64", True)
+
+
+def central_difference_jacobian(f, x, h=1e-6):
+    """Return the central finite-difference Jacobian of ``f`` at ``x`` (NumPy, relative steps)."""
+    x = np.asarray(x, dtype=float)
+    fx = np.asarray(f(x))
+    jac = np.zeros((fx.size, x.size))
+    for i in range(x.size):
+        step = h * max(1.0, abs(x[i]))
+        xp, xm = x.copy(), x.copy()
+        xp[i] += step
+        xm[i] -= step
+        jac[:, i] = (np.asarray(f(xp)) - np.asarray(f(xm))) / (2 * step)
+    return jac
+
+
+@pytest.fixture
+def fd_jacobian():
+    return central_difference_jacobian

@@ -1,0 +1,433 @@
+"""Periodic orbits in closed form, with the conditions under which they exist, and by Newton.
+
+Every function returns an :class:`Orbit`: the post-impact state at an impact on the right edge,
+the flight times (right to left first), the parameter pytree of the map that sustains the orbit
+(its edge-velocity law or its drive offsets), and a :class:`~wedgejax.reasons.Reason` code. Where
+an orbit does not exist the code says why and the numbers are NaN; nothing raises under ``vmap``.
+
+Equation numbers refer to Ronsse, Lefevre & Sepulchre (2007). Each closed form is checked in the
+tests to be a fixed point of its map (:mod:`wedgejax.models`) to 1e-10.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import Array
+
+from .flight import fly
+from .newton import newton, wrap_angle
+from .params import (
+    STANDARD_GRAVITY,
+    ConstantKick,
+    ElasticCompensation,
+    NormalWedge,
+    RotationalWedge,
+    Sinusoid,
+    State,
+    as_array,
+)
+from .reasons import Reason, first_reason
+
+TWO_PI = 2.0 * jnp.pi
+
+
+class Orbit(NamedTuple):
+    """A periodic orbit of one of the maps.
+
+    ``state``: post-impact :class:`~wedgejax.params.State` at a right-edge impact;
+    ``flight_times``: shape ``(..., k)`` for a period-``k`` orbit [s];
+    ``params``: the map's parameters (with the actuation that sustains the orbit);
+    ``reason``: :class:`~wedgejax.reasons.Reason` code, ``OK`` where the orbit exists.
+    """
+
+    state: State
+    flight_times: Array
+    params: Any
+    reason: Array
+
+    @property
+    def exists(self) -> Array:
+        return self.reason == Reason.OK
+
+    @property
+    def period(self) -> int:
+        return self.flight_times.shape[-1]
+
+
+def _masked(state: State, times: Array, params, reason: Array) -> Orbit:
+    bad = reason != Reason.OK
+    state = State(*(jnp.where(bad, jnp.nan, s) for s in state))
+    return Orbit(state, jnp.where(bad[..., None], jnp.nan, times), params, reason)
+
+
+# ----------------------------------------------------------------------------------------
+# Section III: the elastic (or elastically compensated) wedge.
+# ----------------------------------------------------------------------------------------
+
+
+def fixed_period_one(theta, energy, g=STANDARD_GRAVITY, e=1.0, law=None) -> Orbit:
+    """Return the period-one orbit of energy ``energy`` [J/kg], eqs. (10)-(12).
+
+    Exists for every ``theta`` in (0, pi/2) and ``energy > 0`` (Proposition 1). The map is the
+    fixed elastic wedge when ``e = 1``; for ``e < 1`` the elastic-compensation law of Section III
+    sustains the same orbit (pass ``law`` to choose another law).
+    """
+    theta, energy, g, e = map(as_array, (theta, energy, g, e))
+    a2 = jnp.tan(theta) ** 2
+    root = jnp.sqrt(2.0 * energy / (3.0 + a2))
+    vn = (1.0 + a2) / jnp.sqrt(a2) * root  # (10)
+    r = 2.0 * (1.0 + a2) * energy / (g * (3.0 + a2))  # (11)
+    dt = 2.0 * jnp.sqrt(a2) / g * root  # (12)
+    reason = first_reason((~(energy > 0.0), Reason.NONPOSITIVE_POSITION))
+    params = NormalWedge(theta, e, g, ElasticCompensation() if law is None else law)
+    return _masked(State(jnp.zeros_like(vn), vn, r, jnp.zeros_like(vn)), dt[..., None], params, reason)
+
+
+def period_two(theta, vn_right, vn_left, g=STANDARD_GRAVITY, e=1.0) -> Orbit:
+    """Return the period-two orbit with normal velocities ``|V_n^r|, |V_n^l|``, eqs. (20)-(30).
+
+    The edges must move at the steady velocities (24) at their impacts; here they are held at
+    those values (:class:`~wedgejax.params.ConstantKick`), the "actuated elastic wedge" of
+    Proposition 2 when ``e = 1``. Exists where both flight times (30) and the impact position (28)
+    are positive: for ``theta < 45 deg``, ``alpha^2 < tau_1 < 1/alpha^2`` and (28) > 0. The square
+    wedge (``theta = 45 deg``) is singular here: use :func:`square_period_two`.
+    """
+    theta, vr_, vl, g, e = map(as_array, (theta, vn_right, vn_left, g, e))
+    a2 = jnp.tan(theta) ** 2
+    vr = a2 / (a2 - 1.0) * (vr_ - vl)  # (27)
+    r = a2 * ((1.0 + a2) ** 2 * vr_ * vl - a2 * (vr_ + vl) ** 2) / (g * (1.0 + a2) * (a2 - 1.0) ** 2)  # (28)
+    dt_r = 2.0 * a2 * (a2 * vr_ - vl) / (g * (a2**2 - 1.0))  # (30)
+    dt_l = 2.0 * a2 * (a2 * vl - vr_) / (g * (a2**2 - 1.0))
+    law = ConstantKick((vr_ - e * vl) / (1.0 + e), (vl - e * vr_) / (1.0 + e))  # (24)
+    reason = first_reason(
+        (~jnp.isfinite(r + dt_r + dt_l), Reason.NOT_FINITE),
+        ((dt_r <= 0.0) | (dt_l <= 0.0), Reason.NONPOSITIVE_FLIGHT_TIME),
+        (r <= 0.0, Reason.NONPOSITIVE_POSITION),
+    )
+    state = State(vr, vr_, r, jnp.zeros_like(r))
+    return _masked(state, jnp.stack([dt_r, dt_l], -1), NormalWedge(theta, e, g, law), reason)
+
+
+def period_two_tau(theta, tau, vn_left=1.0, g=STANDARD_GRAVITY, e=1.0) -> Orbit:
+    """Return :func:`period_two` parametrised by ``tau_1 = |V_n^r| / |V_n^l|`` as in Fig. 4."""
+    tau, vn_left = as_array(tau), as_array(vn_left)
+    return period_two(theta, tau * vn_left, vn_left, g, e)
+
+
+def square_period_two(vn, vr, g=STANDARD_GRAVITY, e=1.0) -> Orbit:
+    """Return the period-two orbit of the square wedge with ``|V_n| = vn`` and ``V_r = vr``, (31)-(34).
+
+    The two flights have equal normal velocities (31), the edges need no velocity when ``e = 1``
+    (35), and ``R = (vn^2 - vr^2)/(2 g)`` (33). Exists for ``|vr| < vn``.
+    """
+    vn, vr, g, e = map(as_array, (vn, vr, g, e))
+    theta = jnp.full_like(vn, jnp.pi / 4)
+    r = (vn**2 - vr**2) / (2.0 * g)  # (33), with E = vn^2 / 2 (32)
+    dt_r, dt_l = (vn + vr) / g, (vn - vr) / g  # (34); the sign follows from (5) with alpha = 1
+    kick = (1.0 - e) / (1.0 + e) * vn
+    reason = first_reason(
+        ((dt_r <= 0.0) | (dt_l <= 0.0), Reason.NONPOSITIVE_FLIGHT_TIME),
+        (r <= 0.0, Reason.NONPOSITIVE_POSITION),
+    )
+    state = State(vr, vn, r, jnp.zeros_like(r))
+    return _masked(state, jnp.stack([dt_r, dt_l], -1), NormalWedge(theta, e, g, ConstantKick(kick, kick)), reason)
+
+
+# ----------------------------------------------------------------------------------------
+# Section IV: frequency-locked orbits of the sinusoidally actuated wedge.
+# ----------------------------------------------------------------------------------------
+
+
+class Steady(NamedTuple):
+    """Steady state of an (n, m, rho) orbit, eqs. (44)-(51) (independent of the actuation model)."""
+
+    vr: Array  # radial velocity after the right impact (50)
+    vn_right: Array  # (48)
+    vn_left: Array  # (49)
+    r: Array  # (51)
+    dt_right: Array  # right to left, (44)
+    dt_left: Array  # left to right, (37) - (44)
+
+
+def steady_state(n: int, m: int, rho, theta, omega, g=STANDARD_GRAVITY) -> Steady:
+    """Return the steady state (44)-(51) of the (n, m, rho) orbit.
+
+    Frequency locking: ``dt_r + dt_l = 2 pi n / omega`` (37) and ``dt_r = (2m - 1) rho pi / omega`` (44).
+    """
+    rho, theta, omega, g = map(as_array, (rho, theta, omega, g))
+    a2 = jnp.tan(theta) ** 2
+    q = (2 * m - 1) * rho / (2 * n)
+    scale = n * jnp.pi * g / omega
+    vn_r = scale * ((a2 - 1.0) * q + 1.0) / a2  # (48)
+    vn_l = scale * ((1.0 - a2) * q + a2) / a2  # (49)
+    vr = -jnp.pi * g / omega * (n - (2 * m - 1) * rho)  # (50)
+    r = g * (1.0 + a2) / (4.0 * a2) * (jnp.pi / omega) ** 2 * (2 * m - 1) * rho * (2 * n - (2 * m - 1) * rho)  # (51)
+    dt_r = (2 * m - 1) * rho * jnp.pi / omega
+    dt_l = (2 * n - (2 * m - 1) * rho) * jnp.pi / omega
+    return Steady(vr, vn_r, vn_l, r, dt_r, dt_l)
+
+
+def square_steady_state(n: int, m: int, omega, g=STANDARD_GRAVITY) -> Steady:
+    """Return the (n, m) orbit of the square wedge, eqs. (39)-(42) (Table I)."""
+    omega, g = as_array(omega), as_array(g)
+    vn = n * jnp.pi * g / omega  # (40)
+    vr = -(n - 2 * m + 1) * jnp.pi * g / omega  # (41)
+    r = g / 2.0 * (jnp.pi / omega) ** 2 * (2 * m - 1) * (2 * n - 2 * m + 1)  # (42)
+    return Steady(vr, vn, vn, r, (2 * m - 1) * jnp.pi / omega, (2 * n - 2 * m + 1) * jnp.pi / omega)
+
+
+def table_one(n_max: int = 5) -> list[dict]:
+    """Return Table I: for each ``1 <= m <= n <= n_max`` the flight-time ratio of the square wedge.
+
+    ``ratio = (2m - 1) : (2n - 2m + 1)`` is right-to-left : left-to-right, as the paper prints it
+    (its caption names the two flights the other way round; the text's convention (38) is used).
+    """
+    rows = []
+    for n in range(1, n_max + 1):
+        for m in range(1, n + 1):
+            a, b = 2 * m - 1, 2 * n - 2 * m + 1
+            rows.append({"n": n, "m": m, "ratio": f"{a}:{b}", "siteswap": f"{a}{b}", "period_one": a == b})
+    return rows
+
+
+def _arccos_checked(c):
+    ok = jnp.abs(c) <= 1.0
+    return jnp.arccos(jnp.clip(c, -1.0, 1.0)), ok
+
+
+def linear_phases(st: Steady, theta, e, amplitude, omega):
+    """Return the steady impact phases ``(phi_r, phi_l, ok)`` of the normal sinusoidal actuation.
+
+    The edge hit must move at ``s_dot = (|V_n| - e |V_n^-|)/(1 + e)`` (24), and the sinusoid gives
+    ``s_dot = amplitude omega cos(phi) / sin(theta)``. The principal arccos branch is the one where
+    the edge decelerates at the impact (the stable branch of the bouncing ball).
+    """
+    k = jnp.sin(theta) / ((1.0 + e) * amplitude * omega)
+    phi_r, ok_r = _arccos_checked(k * (st.vn_right - e * st.vn_left))
+    phi_l, ok_l = _arccos_checked(k * (st.vn_left - e * st.vn_right))
+    return phi_r, phi_l, ok_r & ok_l
+
+
+def rotational_phases(st: Steady, theta, e, amplitude, omega):
+    """Return the steady impact phases ``(phi_r, phi_l, ok)`` of the rotational actuation, eq. (53).
+
+    At the steady impact ``mu = 0`` and the edge's material point moves at ``R mu_dot / alpha``
+    (scaled), with ``mu_dot = amplitude omega cos(phi)``; (53) is this with (48)-(51) inserted.
+    ``phi_l`` is in the mirrored convention (the paper's ``phi^l* + pi``).
+    """
+    alpha = jnp.tan(theta)
+    k = alpha / ((1.0 + e) * st.r * amplitude * omega)
+    phi_r, ok_r = _arccos_checked(k * (st.vn_right - e * st.vn_left))
+    phi_l, ok_l = _arccos_checked(k * (st.vn_left - e * st.vn_right))
+    return phi_r, phi_l, ok_r & ok_l
+
+
+def rotational_minimum_amplitude(m: int, theta, e):
+    """Return the minimum amplitude [rad] of the rotational period-one orbit: (58) argument = 1."""
+    theta, e = as_array(theta), as_array(e)
+    return (1.0 - e) / (1.0 + e) * 2.0 * jnp.tan(theta) / ((2 * m - 1) * jnp.pi)
+
+
+def rotational_period_one_closed_form(m: int, theta, omega, g=STANDARD_GRAVITY) -> Steady:
+    """Return the period-one steady state (54)-(57) of the (2m - 1, m) orbit, written out."""
+    theta, omega, g = map(as_array, (theta, omega, g))
+    a2 = jnp.tan(theta) ** 2
+    vn = (1.0 + a2) / a2 * (2 * m - 1) * jnp.pi * g / (2.0 * omega)  # (55)
+    r = (1.0 + a2) / (4.0 * a2) * ((2 * m - 1) * jnp.pi / omega) ** 2 * g  # (57)
+    dt = (2 * m - 1) * jnp.pi / omega
+    return Steady(jnp.zeros_like(vn), vn, vn, r, dt, dt)
+
+
+def _phase_mismatch(m, st, phi_r, phi_l, omega):
+    # The left impact happens a flight dt_r after the right one, and mirroring adds pi: the
+    # phases must satisfy phi_l = phi_r + omega dt_r + pi (mod 2 pi). This is the relation that
+    # the paper writes as (52).
+    return wrap_angle(phi_l - phi_r - omega * st.dt_right - jnp.pi)
+
+
+def _solve_rho(n, m, theta, e, amplitude, omega, g, phases, samples: int = 512):
+    """Solve the phase relation (52) for ``rho``: bracket on a grid, bisect, polish by Newton.
+
+    ``rho`` ranges over ``(0, 2n/(2m-1))`` (44). Where the relation has several roots the one nearest
+    the square wedge's ``rho = 1`` is taken (the orbit that continues the square-wedge one). The
+    last Newton step runs through ``custom_root``, so ``rho`` is differentiable in the parameters.
+    """
+    hi = 2.0 * n / (2 * m - 1)
+
+    def mismatch(rho):
+        st = steady_state(n, m, rho, theta, omega, g)
+        pr, pl, ok = phases(st, theta, e, amplitude, omega)
+        return _phase_mismatch(m, st, pr, pl, omega), ok
+
+    grid = jnp.linspace(0.0, hi, samples + 2)[1:-1].astype(theta.dtype)
+    h, ok = jax.vmap(mismatch)(grid)
+    # A sign change between neighbours that are both admissible and not a wrap-around jump.
+    change = ok[:-1] & ok[1:] & (jnp.sign(h[:-1]) != jnp.sign(h[1:])) & (jnp.abs(h[1:] - h[:-1]) < 1.0)
+    distance = jnp.where(change, jnp.abs(0.5 * (grid[:-1] + grid[1:]) - 1.0), jnp.inf)
+    i = jnp.argmin(distance)
+    found = jnp.isfinite(distance[i])
+    lo, up = grid[i], grid[i + 1]
+    h_lo = h[i]
+
+    def bisect(_, bracket):
+        a, b, fa = bracket
+        c = 0.5 * (a + b)
+        fc, _ = mismatch(c)
+        left = jnp.sign(fc) == jnp.sign(fa)
+        return jnp.where(left, c, a), jnp.where(left, b, c), jnp.where(left, fc, fa)
+
+    lo, up, _ = jax.lax.fori_loop(0, 60, bisect, (lo, up, h_lo))
+    sol = newton(lambda x: mismatch(x[0])[0][None], jnp.stack([0.5 * (lo + up)]), tol=1e-12)
+    return sol.x[0], found & sol.converged
+
+
+def _actuated_orbit(kind: str, n: int, m: int, theta, e, amplitude, omega, g, rho):
+    theta, e, amplitude, omega, g = map(as_array, (theta, e, amplitude, omega, g))
+    phases = linear_phases if kind == "linear" else rotational_phases
+    period_one = n == 2 * m - 1
+    rho_solved = jnp.asarray(True)
+    if rho is None and not period_one:
+        rho, rho_solved = _solve_rho(n, m, theta, e, amplitude, omega, g, phases)
+    elif rho is None:
+        rho = jnp.ones_like(theta)
+    rho = as_array(rho)
+    st = steady_state(n, m, rho, theta, omega, g)
+    phi_r, phi_l, ok = phases(st, theta, e, amplitude, omega)
+    mismatch = jnp.abs(_phase_mismatch(m, st, phi_r, phi_l, omega))
+    reason = first_reason(
+        (~rho_solved | ~(rho > 0.0) | ~(rho < 2 * n / (2 * m - 1)), Reason.NO_SOLUTION),
+        (~ok, Reason.BELOW_MINIMUM_AMPLITUDE),
+        ((st.dt_right <= 0.0) | (st.dt_left <= 0.0), Reason.NONPOSITIVE_FLIGHT_TIME),
+        (st.r <= 0.0, Reason.NONPOSITIVE_POSITION),
+        (mismatch > 1e-9, Reason.NO_SOLUTION),
+    )
+    state = State(st.vr, st.vn_right, st.r, phi_r)
+    times = jnp.stack([st.dt_right], -1) if period_one else jnp.stack([st.dt_right, st.dt_left], -1)
+    if kind == "linear":
+        params = NormalWedge(theta, e, g, Sinusoid(amplitude, omega))
+    else:
+        params = RotationalWedge(theta, e, amplitude, omega, g, phi_r, phi_r if period_one else phi_l)
+    return _masked(state, times, params, reason)
+
+
+def linear_orbit(n: int, m: int, theta, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY, rho=None) -> Orbit:
+    """Return the (n, m) orbit of the wedge with sinusoidal normal actuation, (37)-(51).
+
+    ``amplitude`` is the normal displacement amplitude [m]. Period-one (``n = 2m - 1``) orbits have
+    ``rho = 1`` and one flight time; others are period two, and ``rho`` (44) is solved from the
+    phase relation (52) unless given. At ``theta = 45 deg`` this is the square wedge of Fig. 5.
+    """
+    return _actuated_orbit("linear", n, m, theta, e, amplitude, omega, g, rho)
+
+
+def rotational_orbit(n: int, m: int, theta, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY, rho=None) -> Orbit:
+    """Return the (n, m) orbit of the small-amplitude rotational wedge, (46)-(58) and (64).
+
+    ``amplitude`` is the rotation amplitude [rad]. The drive offsets of (64) are set from the
+    steady phases (53) so that ``mu = 0`` at the steady impacts. Period-one orbits are (54)-(58);
+    for period-two orbits of a non-square wedge ``rho`` solves (52) by Newton (the paper: "not
+    invertible"); :func:`find_orbit` then confirms the orbit on the map itself.
+    """
+    return _actuated_orbit("rotational", n, m, theta, e, amplitude, omega, g, rho)
+
+
+def square_orbit(n: int, m: int, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY, model: str = "linear") -> Orbit:
+    """Return the (n, m) orbit of the square wedge (``theta = 45 deg``, ``rho = 1``), (37)-(42)."""
+    e = as_array(e)
+    theta = jnp.full_like(e, jnp.pi / 4)
+    return _actuated_orbit(model, n, m, theta, e, amplitude, omega, g, jnp.ones_like(e))
+
+
+# ----------------------------------------------------------------------------------------
+# Newton on the map itself.
+# ----------------------------------------------------------------------------------------
+
+
+def active_coordinates(params) -> int:
+    """Return the number of state coordinates the map depends on (3 for autonomous laws, else 4)."""
+    if isinstance(params, NormalWedge) and params.law.autonomous:
+        return 3
+    return 4
+
+
+def _tied_params(params, state: State):
+    """Return rotational parameters whose drive offsets (64) put ``mu = 0`` at the orbit's impacts."""
+    if not isinstance(params, RotationalWedge):
+        return params
+    alpha = jnp.tan(params.theta)
+    first = fly(state.vr, state.vn, state.r, alpha, params.g)
+    phi_left = state.phase + params.omega * first.time + jnp.pi
+    return params._replace(phi_right=state.phase, phi_left=phi_left)
+
+
+def orbit_residual(x: Array, params, k: int, tie_offsets: bool = True) -> Array:
+    """Return ``P^k(x) - x`` on the active coordinates, with the phase difference wrapped.
+
+    ``P^k`` is the ``k``-impact return map starting on the right edge. With ``tie_offsets`` the
+    rotational drive offsets follow the candidate orbit (so that ``mu = 0`` at its impacts).
+    """
+    from .models import iterate
+
+    d = active_coordinates(params)
+    state = State.from_vector(x)
+    p = _tied_params(params, state) if tie_offsets else params
+    nxt, _ = iterate(state, p, k)
+    diff = nxt.vector() - x
+    diff = diff.at[3].set(wrap_angle(diff[3]))
+    return diff[:d]
+
+
+def find_orbit(params, seed: State, k: int, tie_offsets: bool = True, tol: float = 1e-11) -> Orbit:
+    """Return the period-``k`` orbit of ``params`` nearest ``seed``, found by Newton on the map.
+
+    Use it where no closed form exists (e.g. the period-two orbits of the non-square rotational
+    wedge, Fig. 11). Differentiable through the solution (implicit function theorem). Where Newton
+    does not converge, the orbit's reason is ``NOT_CONVERGED`` and its numbers are NaN.
+    The elastic wedge's orbits come in one-parameter families (a multiplier 1), where the
+    Jacobian of the residual is singular: use the closed forms there.
+    """
+    from .models import iterate
+
+    d = active_coordinates(params)
+    x0 = seed.vector()
+    tail = x0[d:]
+
+    def residual(y):
+        return orbit_residual(jnp.concatenate([y, tail]), params, k, tie_offsets)
+
+    sol = newton(residual, x0[:d], tol=tol)
+    state = State.from_vector(jnp.concatenate([sol.x, tail]))
+    state = state._replace(phase=wrap_angle(state.phase)) if d == 4 else state
+    p = _tied_params(params, state) if tie_offsets else params
+    _, times = iterate(state, p, k)
+    reason = first_reason(
+        (~sol.converged, Reason.NOT_CONVERGED),
+        (jnp.any(~(times > 0.0)), Reason.NONPOSITIVE_FLIGHT_TIME),
+    )
+    return _masked(state, times, p, reason)
+
+
+__all__ = [
+    "Orbit",
+    "Steady",
+    "fixed_period_one",
+    "period_two",
+    "period_two_tau",
+    "square_period_two",
+    "steady_state",
+    "square_steady_state",
+    "table_one",
+    "linear_phases",
+    "rotational_phases",
+    "rotational_minimum_amplitude",
+    "rotational_period_one_closed_form",
+    "linear_orbit",
+    "rotational_orbit",
+    "square_orbit",
+    "active_coordinates",
+    "orbit_residual",
+    "find_orbit",
+]
