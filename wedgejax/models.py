@@ -118,7 +118,13 @@ def ball_step(state: BallState, params: BouncingBall, edge=0) -> tuple[BallState
 
 
 def step_function(params) -> Callable:
-    """Return the step function that matches a parameter pytree."""
+    """Return the step function that matches a parameter pytree.
+
+    A parameter pytree of another model (e.g. :mod:`wedgejax.exact`) plugs in by defining a
+    static method ``step(state, params, edge) -> (state, time)``.
+    """
+    if hasattr(type(params), "step"):
+        return type(params).step
     if isinstance(params, NormalWedge):
         return normal_step
     if isinstance(params, RotationalWedge):

@@ -188,7 +188,12 @@ def polynomial_roots(poly: Array, iterations: int = 80) -> Array:
 
 
 def _is_conservative(params):
-    """Return ``(conservative, unit_multiplier)``: traced booleans for the map's structure."""
+    """Return ``(conservative, unit_multiplier)``: traced booleans for the map's structure.
+
+    Other models declare it with a method ``conservative() -> (conservative, unit_multiplier)``.
+    """
+    if hasattr(params, "conservative"):
+        return params.conservative()
     if isinstance(params, NormalWedge):
         if isinstance(params.law, ElasticCompensation):
             true = jnp.ones_like(params.e, dtype=bool)

@@ -347,7 +347,12 @@ def square_orbit(n: int, m: int, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY,
 
 
 def active_coordinates(params) -> int:
-    """Return the number of state coordinates the map depends on (3 for autonomous laws, else 4)."""
+    """Return the number of state coordinates the map depends on (3 for autonomous laws, else 4).
+
+    Other models declare it as the attribute ``active_coordinates``.
+    """
+    if hasattr(params, "active_coordinates"):
+        return params.active_coordinates
     if isinstance(params, NormalWedge) and params.law.autonomous:
         return 3
     return 4
