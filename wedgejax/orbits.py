@@ -182,14 +182,20 @@ def square_steady_state(n: int, m: int, omega, g=STANDARD_GRAVITY) -> Steady:
 def table_one(n_max: int = 5) -> list[dict]:
     """Return Table I: for each ``1 <= m <= n <= n_max`` the flight-time ratio of the square wedge.
 
-    ``ratio = (2m - 1) : (2n - 2m + 1)`` is right-to-left : left-to-right, as the paper prints it
-    (its caption names the two flights the other way round; the text's convention (38) is used).
+    ``ratio`` is right-to-left : left-to-right in lowest terms, as the paper prints it (its caption
+    names the two flights the other way round; the text's convention (38) is used here);
+    ``half_periods`` is the unreduced ``(2m - 1):(2n - 2m + 1)`` and ``siteswap`` its digits (the
+    three-ball shower (3, 1) is "15", i.e. the paper's "51" read cyclically).
     """
+    from math import gcd
+
     rows = []
     for n in range(1, n_max + 1):
         for m in range(1, n + 1):
             a, b = 2 * m - 1, 2 * n - 2 * m + 1
-            rows.append({"n": n, "m": m, "ratio": f"{a}:{b}", "siteswap": f"{a}{b}", "period_one": a == b})
+            k = gcd(a, b)
+            rows.append({"n": n, "m": m, "ratio": f"{a // k}:{b // k}", "half_periods": f"{a}:{b}",
+                         "siteswap": f"{a}{b}", "period_one": a == b})
     return rows
 
 
@@ -341,6 +347,26 @@ def square_orbit(n: int, m: int, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY,
     return _actuated_orbit(model, n, m, theta, e, amplitude, omega, g, jnp.ones_like(e))
 
 
+def ball_orbit(n: int, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY) -> Orbit:
+    """Return the period-``n`` orbit of Holmes' bouncing ball (one impact every ``n`` drive periods).
+
+    Flight ``2 v / g = 2 pi n / omega`` gives ``v* = n pi g / omega``; the table must supply the lost
+    velocity, ``(1 - e) v* = (1 + e) A omega cos(phi*)``. The stable branch has the table decelerating
+    (``sin(phi*) > 0``). Exists for ``A omega^2 / g >= n pi (1 - e)/(1 + e)``, the left side of (43).
+    """
+    from .models import BallState
+    from .params import BouncingBall
+
+    e, amplitude, omega, g = map(as_array, (e, amplitude, omega, g))
+    v = n * jnp.pi * g / omega
+    phi, ok = _arccos_checked((1.0 - e) * v / ((1.0 + e) * amplitude * omega))
+    reason = first_reason((~ok, Reason.BELOW_MINIMUM_AMPLITUDE))
+    bad = reason != Reason.OK
+    state = BallState(jnp.where(bad, jnp.nan, v), jnp.where(bad, jnp.nan, phi))
+    times = jnp.where(bad, jnp.nan, 2.0 * v / g)[..., None]
+    return Orbit(state, times, BouncingBall(e, amplitude, omega, g), reason)
+
+
 # ----------------------------------------------------------------------------------------
 # Newton on the map itself.
 # ----------------------------------------------------------------------------------------
@@ -432,6 +458,7 @@ __all__ = [
     "linear_orbit",
     "rotational_orbit",
     "square_orbit",
+    "ball_orbit",
     "active_coordinates",
     "orbit_residual",
     "find_orbit",
