@@ -286,3 +286,29 @@ def test_iterate_composes_steps():
     nb, _ = ball_step(b.state, b.params)
     np.testing.assert_allclose(np.asarray(nb.vector())[0], float(b.state.v), rtol=1e-12)
     assert isinstance(nb, BallState)
+
+
+def test_elastic_driven_maps_are_reciprocal_and_never_exponentially_stable():
+    """At e = 1 the driven maps conserve phase volume with a reciprocal spectrum (Appendix II's remark).
+
+    The class is decided from the polynomial's structure; check it against numpy's eigenvalues.
+    """
+    thetas = np.array([20.0, 30.0, 40.0, 45.0]) * DEG
+    amps = np.linspace(2.0, 40.0, 20) * DEG
+    seen = set()
+    for theta in thetas:
+        for amplitude in amps:
+            for orbit in (ob.rotational_orbit(1, 1, theta, 1.0, amplitude),
+                          ob.linear_orbit(1, 1, theta, 1.0, float(amplitude) * 3),
+                          ob.ball_orbit(1, 1.0, float(amplitude))):
+                if not bool(orbit.exists):
+                    continue
+                res = orbit_stability(orbit)
+                poly = np.asarray(res.polynomial)
+                np.testing.assert_allclose(poly, poly[::-1], atol=1e-10 * np.max(np.abs(poly)))
+                eig = np.linalg.eigvals(np.asarray(jacobian(orbit)))
+                on_circle = np.all(np.abs(np.abs(eig) - 1.0) < 1e-6)
+                cls = int(res.stability)
+                assert cls == (Stability.MARGINAL if on_circle else Stability.UNSTABLE)
+                seen.add(cls)
+    assert seen == {Stability.MARGINAL, Stability.UNSTABLE}

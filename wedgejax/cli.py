@@ -139,6 +139,8 @@ def orbit_report(model: str, n: int, m: int, theta_deg: float, e: float, amplitu
     from .multipliers import LABELS
     from .reasons import Reason
 
+    if model == "square":
+        theta_deg = 45.0  # the cartoon of Fig. 5 is the square wedge whatever --theta says
     a = analyse(model, n, m, np.deg2rad(theta_deg), e, amplitude_to_internal(model, amplitude), omega, g)
     reason = Reason(int(a.reason))
     exists = bool(a.exists)
