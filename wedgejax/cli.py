@@ -185,7 +185,7 @@ def _run_orbit(args) -> int:
     if args.json:
         print(json.dumps(report, indent=2))
     else:
-        print(f"{args.model} ({args.n}, {args.m}) orbit at theta = {theta:g} deg, e = {e:g}, "
+        print(f"{args.model} ({args.n}, {args.m}) orbit at theta = {report['parameters']['theta_deg']:g} deg, e = {e:g}, "
               f"amplitude = {amplitude:g} {amplitude_unit(args.model)}")
         if not report["exists"]:
             print(f"  no orbit: {report['reason_text']}")
