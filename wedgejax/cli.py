@@ -243,6 +243,9 @@ def main(argv=None) -> int:
     except UserError as err:
         print(f"wedgejax {args.verb}: error: {err}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # e.g. `wedgejax orbit | head -1`
+        sys.stdout = None
+        return 0
     except KeyboardInterrupt:
         print(f"wedgejax {args.verb}: interrupted", file=sys.stderr)
         return 130
