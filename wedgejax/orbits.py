@@ -257,26 +257,32 @@ def _phase_mismatch(m, st, phi_r, phi_l, omega):
 def _solve_rho(n, m, theta, e, amplitude, omega, g, phases, samples: int = 512):
     """Solve the phase relation (52) for ``rho``: bracket on a grid, bisect, polish by Newton.
 
-    ``rho`` ranges over ``(0, 2n/(2m-1))`` (44). Where the relation has several roots the one nearest
-    the square wedge's ``rho = 1`` is taken (the orbit that continues the square-wedge one). The
-    last Newton step runs through ``custom_root``, so ``rho`` is differentiable in the parameters.
+    ``rho`` is kept where the (n, m) orbit keeps its identity: ``0 < rho < 2n/(2m-1)`` (44), and the
+    right-to-left flight strictly between ``(2m - 3)`` and ``(2m + 1)`` half periods, so that the root
+    is not the (n, m +/- 1) orbit in disguise (at ``(2m - 1) rho = 2m' - 1`` the families meet).
+    Where several roots remain the one nearest the square wedge's ``rho = 1`` is taken. The mismatch
+    is continued past the existence edge with a clipped arccos, so that a root next to the edge is
+    still bracketed; the caller rejects a root beyond it. The last Newton step runs through
+    ``custom_root``, so ``rho`` is differentiable in the parameters.
     """
-    hi = 2.0 * n / (2 * m - 1)
+    k = 2 * m - 1
+    lo_rho = max(0.0, 1.0 - 2.0 / k)
+    hi_rho = min(2.0 * n / k, 1.0 + 2.0 / k)
 
     def mismatch(rho):
         st = steady_state(n, m, rho, theta, omega, g)
         pr, pl, ok = phases(st, theta, e, amplitude, omega)
         return _phase_mismatch(m, st, pr, pl, omega), ok
 
-    grid = jnp.linspace(0.0, hi, samples + 2)[1:-1].astype(theta.dtype)
+    grid = jnp.linspace(lo_rho, hi_rho, samples + 2)[1:-1].astype(theta.dtype)
     h, ok = jax.vmap(mismatch)(grid)
-    # A sign change between neighbours that are both admissible and not a wrap-around jump.
-    change = ok[:-1] & ok[1:] & (jnp.sign(h[:-1]) != jnp.sign(h[1:])) & (jnp.abs(h[1:] - h[:-1]) < 1.0)
-    distance = jnp.where(change, jnp.abs(0.5 * (grid[:-1] + grid[1:]) - 1.0), jnp.inf)
+    # A sign change between neighbours, at least one admissible, that is not a wrap-around jump.
+    change = (ok[:-1] | ok[1:]) & (jnp.sign(h[:-1]) != jnp.sign(h[1:])) & (jnp.abs(h[1:] - h[:-1]) < 1.0)
+    centre = 0.5 * (grid[:-1] + grid[1:])
+    # Prefer brackets inside the admissible range, then the one nearest rho = 1.
+    distance = jnp.where(change, jnp.abs(centre - 1.0) + jnp.where(ok[:-1] & ok[1:], 0.0, 10.0), jnp.inf)
     i = jnp.argmin(distance)
     found = jnp.isfinite(distance[i])
-    lo, up = grid[i], grid[i + 1]
-    h_lo = h[i]
 
     def bisect(_, bracket):
         a, b, fa = bracket
@@ -285,18 +291,22 @@ def _solve_rho(n, m, theta, e, amplitude, omega, g, phases, samples: int = 512):
         left = jnp.sign(fc) == jnp.sign(fa)
         return jnp.where(left, c, a), jnp.where(left, b, c), jnp.where(left, fc, fa)
 
-    lo, up, _ = jax.lax.fori_loop(0, 60, bisect, (lo, up, h_lo))
-    sol = newton(lambda x: mismatch(x[0])[0][None], jnp.stack([0.5 * (lo + up)]), tol=1e-12)
-    return sol.x[0], found & sol.converged
+    lo, up, _ = jax.lax.fori_loop(0, 60, bisect, (grid[i], grid[i + 1], h[i]))
+    rho_b = 0.5 * (lo + up)
+    sol = newton(lambda x: mismatch(x[0])[0][None], jnp.stack([rho_b]), tol=1e-12)
+    # Next to the existence edge arccos' slope is unbounded and Newton may not settle; bisection
+    # has already found the root to rounding there.
+    rho = jnp.where(sol.converged, sol.x[0], rho_b)
+    return rho, found & (jnp.abs(mismatch(rho)[0]) < 1e-9), jnp.any(ok)
 
 
 def _actuated_orbit(kind: str, n: int, m: int, theta, e, amplitude, omega, g, rho):
     theta, e, amplitude, omega, g = map(as_array, (theta, e, amplitude, omega, g))
     phases = linear_phases if kind == "linear" else rotational_phases
     period_one = n == 2 * m - 1
-    rho_solved = jnp.asarray(True)
+    rho_solved = reachable = jnp.asarray(True)
     if rho is None and not period_one:
-        rho, rho_solved = _solve_rho(n, m, theta, e, amplitude, omega, g, phases)
+        rho, rho_solved, reachable = _solve_rho(n, m, theta, e, amplitude, omega, g, phases)
     elif rho is None:
         rho = jnp.ones_like(theta)
     rho = as_array(rho)
@@ -304,6 +314,8 @@ def _actuated_orbit(kind: str, n: int, m: int, theta, e, amplitude, omega, g, rh
     phi_r, phi_l, ok = phases(st, theta, e, amplitude, omega)
     mismatch = jnp.abs(_phase_mismatch(m, st, phi_r, phi_l, omega))
     reason = first_reason(
+        # No rho at which both edges can supply the steady velocities: the amplitude is too small.
+        (~rho_solved & ~reachable, Reason.BELOW_MINIMUM_AMPLITUDE),
         (~rho_solved | ~(rho > 0.0) | ~(rho < 2 * n / (2 * m - 1)), Reason.NO_SOLUTION),
         (~ok, Reason.BELOW_MINIMUM_AMPLITUDE),
         ((st.dt_right <= 0.0) | (st.dt_left <= 0.0), Reason.NONPOSITIVE_FLIGHT_TIME),
