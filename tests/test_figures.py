@@ -1,0 +1,232 @@
+"""Tests of ``wedgejax figures``: every figure builds headless, and its saved data hold the paper's claims.
+
+The figures are made once (``--quick``, into a temporary folder) and the JSON beside each is checked
+against what the paper states or against closed forms written out here, independently of the code.
+"""
+
+import importlib
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from wedgejax.cli import main
+
+OWN = ("fig3", "fig4", "fig7", "fig8", "fig11", "table1", "band43")
+
+
+def decode(rows):
+    """Run-length decoding of the saved masks ("value*count" tokens), written independently of the package."""
+    return np.array([[int(v) for tok in row.split() for v in [tok.split("*")[0]] * int(tok.split("*")[1])]
+                     for row in rows])
+
+
+STABLE, MARGINAL, UNSTABLE, NONE = 0, 1, 2, 3
+
+
+@pytest.fixture(scope="module")
+def made(tmp_path_factory):
+    out = tmp_path_factory.mktemp("figures")
+    assert main(["figures", "--quick", "--out", str(out), *OWN]) == 0
+    return out
+
+
+def load(made, name):
+    return json.loads((made / name).read_text())
+
+
+def test_every_figure_builds_headless(made):
+    import matplotlib
+
+    # Agg is the headless backend the figures select; no display was needed.
+    assert matplotlib.get_backend().lower() == "agg"
+    for name in ("fig3", "fig4", "fig7", "fig8", "fig11", "band43"):
+        png = made / f"{name}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+        assert png.stat().st_size > 10_000, name
+        json.loads((made / f"{name}.json").read_text())
+    assert (made / "table1.md").read_text().startswith("# Table I")
+
+
+def test_other_formats(tmp_path):
+    assert main(["figures", "--quick", "--format", "svg", "--out", str(tmp_path), "fig4"]) == 0
+    assert "<svg" in (tmp_path / "fig4.svg").read_text()[:2000]
+
+
+def test_fig3_parabolas_end_on_the_other_edge_at_the_maps_position(made):
+    data = load(made, "fig3.json")
+    for panel in data["panels"]:
+        th = math.radians(panel["theta_deg"])
+        for j, path in enumerate(panel["paths"]):
+            x, y = path["x"][-1], path["y"][-1]
+            x0, y0 = path["x"][0], path["y"][0]
+            # Flight j starts on the right edge for even j (mirrored: on the left one for odd j).
+            start_sign, end_sign = (1, -1) if j % 2 == 0 else (-1, 1)
+            # A point s (sin th, cos th) on the right edge satisfies x cos th - y sin th = 0.
+            assert abs(start_sign * x0 * math.cos(th) - y0 * math.sin(th)) < 1e-9
+            assert abs(end_sign * x * math.cos(th) - y * math.sin(th)) < 1e-9
+            # ... at the distance r = R cos(theta) that the map gives for the next impact.
+            r_next = panel["states"][j + 1]["r"] * math.cos(th)
+            assert abs(math.hypot(x, y) - r_next) < 1e-9
+        # The orbit closes: after its flights the state repeats.
+        first, last = panel["states"][0], panel["states"][-1]
+        for k in ("vr", "vn", "r"):
+            assert abs(first[k] - last[k]) < 1e-9 * max(1.0, abs(first[k]))
+
+
+def test_fig4_period_two_claims(made):
+    data = load(made, "fig4.json")
+    theta = np.array(data["theta_deg"])
+    codes = decode(data["stability_rle"])
+    # Proposition 2 / Fig. 4: marginal orbits exist only below 45 deg; none is exponentially stable.
+    assert (codes[theta < 45.0] == MARGINAL).any()
+    assert not (codes[theta > 45.0] == MARGINAL).any()
+    assert not (codes == STABLE).any()
+    # At theta = atan(sqrt(sqrt(5) - 2)) ~ 25.9 deg every period-two orbit is unstable.
+    assert abs(data["theta_critical_deg"] - 25.9136) < 1e-3
+    on_line = data["classes_on_theta_critical"]
+    assert on_line["marginal"] == 0 and on_line["unstable"] > 0
+
+
+def test_fig7a_e0_stable_theta_range(made):
+    """Paper: even for e = 0 the (1,1) orbit is stable for theta in [15, 40] deg."""
+    data = load(made, "fig7.json")
+    panel = next(p for p in data["panels"] if p["panel"] == "a")
+    theta = np.array(panel["theta_deg"])
+    curve = next(c for c in panel["curves"] if c["e"] == 0.0)
+    refined = np.array(curve["refined_stable"], dtype=bool)
+    assert refined[(theta >= 15.0) & (theta <= 39.0)].all()
+    assert not refined[theta > 40.5].any()
+    assert curve["refined_stable_theta_range_deg"][1] >= 38.0
+    # Below 15 deg the stable set is a sliver along the minimum amplitude (58), narrower than 1% of A:
+    # too thin for the resolution of the paper's plot, which is why its range starts at 15 deg.
+    width = np.array(curve["sliver_stable_width_deg"], dtype=float)
+    a_min = np.array(curve["minimum_amplitude_deg"], dtype=float)
+    low = theta < 15.0
+    assert (width[low] < 0.01 * a_min[low]).all()
+    # The minimum amplitude drawn dotted is (58) with its arccos argument = 1, written out here.
+    expect = np.degrees(2.0 * np.tan(np.radians(theta)) / math.pi)
+    assert np.allclose(a_min, expect, rtol=1e-6)
+
+
+def test_fig8b_unstable_at_e_half_and_stable_only_near_e_07(made):
+    data = load(made, "fig8.json")
+    e = np.array(data["e"])
+    panel = next(p for p in data["panels"] if p["panel"] == "b")
+    assert (panel["n"], panel["m"]) == (2, 1)
+    codes = decode(panel["stability_rle"])
+    i = int(np.argmin(np.abs(e - 0.5)))
+    assert abs(e[i] - 0.5) < 1e-12
+    assert not (codes[i] == STABLE).any()  # Section VI-B: not stable in the square for e ~ 0.5
+    assert (codes[i] != NONE).any()  # ... although the orbit exists there
+    lo = panel["stable_e_range"][0]
+    assert 0.65 <= lo <= 0.75  # Fig. 11's note: no stability at 45 deg for e smaller than 0.7
+
+
+def test_fig7_and_fig8_agree_at_45_degrees(made):
+    """Paper: the curves of Fig. 7 cross theta = 45 deg in the intervals of Fig. 8(a) and (d)."""
+    f7, f8 = load(made, "fig7.json"), load(made, "fig8.json")
+    for key7, key8 in (("a", "a"), ("b", "d")):
+        p7 = next(p for p in f7["panels"] if p["panel"] == key7)
+        p8 = next(p for p in f8["panels"] if p["panel"] == key8)
+        assert (p7["n"], p7["m"]) == (p8["n"], p8["m"])
+        tol = np.diff(p7["amplitude_deg"])[0] + np.diff(p8["amplitude_deg"])[0]
+        for curve in p7["curves"]:
+            if curve["e"] == 0.0:
+                continue
+            a7 = curve["stable_amplitude_range_at_45deg"]
+            a8 = p8["stable_amplitude_range_deg_at_e"][f"{curve['e']:g}"]
+            assert (a7 is None) == (a8 is None)
+            if a7 is not None:
+                assert abs(a7[0] - a8[0]) <= tol and abs(a7[1] - a8[1]) <= tol
+
+
+def test_fig11_experiment_point_and_perturbation_check(made):
+    data = load(made, "fig11.json")
+    by_e = {p["e"]: p for p in data["panels"]}
+    point = by_e[0.5]["experiment"]
+    # Section VI-B: the lab's point (43 deg, 7.45 deg) lies in the e = 0.5 stability region.
+    assert point["stability"] == "stable" and point["perturbation_decreased"]
+    assert abs(point["decay_ratio"] / point["spectral_radius"] - 1.0) < 0.02
+    # The e = 0.5 region does not reach theta = 45 deg (Fig. 11 against Fig. 8(b)).
+    assert by_e[0.5]["stable_theta_range_deg"][1] < 45.0
+    for panel in data["panels"]:
+        agreement = panel["agreement"]
+        assert agreement["points"] > 20
+        assert agreement["same_verdict"] >= 0.9 * agreement["points"]
+        assert agreement["median_relative_difference"] < 0.05
+
+
+def test_table1_ratios(made):
+    data = load(made, "table1.json")
+    rows = data["rows"]
+    assert {(r["n"], r["m"]) for r in rows} == {(n, m) for n in range(1, 6) for m in range(1, n + 1)}
+    for r in rows:
+        n, m = r["n"], r["m"]
+        assert r["exists"]
+        # (38): flight times (2m - 1) and (2n - 2m + 1) half drive periods, measured on the map.
+        assert abs(r["dt_right_half_periods"] - (2 * m - 1)) < 1e-9
+        assert abs(r["dt_left_half_periods"] - (2 * n - 2 * m + 1)) < 1e-9
+    # What the paper's Table I prints (n <= 4), lowest terms.
+    printed = {(1, 1): "1:1", (2, 1): "1:3", (2, 2): "3:1", (3, 1): "1:5", (3, 2): "1:1", (3, 3): "5:1",
+               (4, 2): "3:5", (4, 3): "5:3"}
+    got = {(r["n"], r["m"]): r["reduced_ratio"] for r in rows}
+    for key, ratio in printed.items():
+        assert got[key] == ratio
+
+
+def test_band43_edges_are_where_the_jacobian_radius_crosses_one(made):
+    data = load(made, "band43.json")
+    for order in data["orders"]:
+        n, s = order["n"], order["slice"]
+        e = s["e"]
+        gamma = np.array(s["gamma"])
+        step = gamma[1] - gamma[0]
+        # (43) written out, with Gamma = A omega^2 / g in place of sqrt(2) A omega^2 / g.
+        low = n * math.pi * (1 - e) / (1 + e)
+        high = math.sqrt(low**2 + 1)
+        radius = np.array([np.nan if v is None else v for v in s["ball_spectral_radius"]], dtype=float)
+        exists = np.isfinite(radius)
+        # The orbit appears at the lower edge (where cos(phi*) = 1) ...
+        assert abs(gamma[exists][0] - low) <= step
+        # ... is stable in between, where its multipliers are a complex pair of modulus sqrt(det J) =
+        # sqrt(e) (the one-impact determinant is e) ...
+        assert abs(np.median(radius[exists & (gamma < high)]) - math.sqrt(e)) < 1e-9
+        # ... and loses stability where the spectral radius crosses 1: the upper edge (a flip).
+        assert len(s["ball_radius_crosses_1_at"]) == 1
+        assert abs(s["ball_radius_crosses_1_at"][0] - high) <= step
+        inside = exists & (gamma > low + step) & (gamma < high - step)
+        assert (radius[inside] < 1.0).all()
+        # The square cartoon's (n, 1) orbit is stable on the same band.
+        c_lo, c_hi = s["cartoon_stable_gamma_range"]
+        assert abs(c_lo - low) <= step and abs(c_hi - high) <= step
+
+
+def test_unknown_figure_name_gives_one_clear_error(capsys, tmp_path):
+    code = main(["figures", "--out", str(tmp_path), "fig3", "fig99"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(err) == 1
+    assert err[0].startswith("wedgejax figures: error: unknown figure 'fig99'")
+    for name in OWN:
+        assert name in err[0]
+    assert not list(tmp_path.iterdir())  # nothing made before the error
+
+
+def test_a_registered_module_that_does_not_exist_is_not_offered(monkeypatch, capsys, tmp_path):
+    figures = importlib.import_module("wedgejax.figures")
+    monkeypatch.setitem(figures.FIGURES, "nosuch", "wedgejax.figures.nosuch_module")
+    assert "nosuch" not in figures.available()
+    assert main(["figures", "--out", str(tmp_path), "nosuch"]) == 2
+    assert "not installed" in capsys.readouterr().err
+
+
+def test_matplotlib_is_not_imported_by_the_core_or_the_parser():
+    code = ("import sys, wedgejax; import wedgejax.cli as c; c.build_parser(); "
+            "import wedgejax.figures as f; [f.load(n) for n in f.available()]; "
+            "print('matplotlib' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

@@ -1,0 +1,88 @@
+"""``wedgejax figures``: regenerate the paper's figures (all of them, or those named).
+
+Registered by :data:`wedgejax.cli.VERB_MODULES`. Building the parser imports neither matplotlib nor
+the figure modules; a figure's module is imported when it is made.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import sys
+import time
+
+from . import FIGURES, available, load
+
+FORMATS = ("png", "pdf", "svg")
+
+
+def _bar(done: int, total: int, width: int = 20) -> str:
+    filled = round(width * done / max(total, 1))
+    return "[" + "#" * filled + "-" * (width - filled) + f"] {done}/{total}"
+
+
+def run(names, out: str, quick: bool, fmt: str, stream=sys.stderr) -> list[pathlib.Path]:
+    """Make the figures ``names`` (all offered ones if empty) into ``out``; return the files written.
+
+    Progress goes to ``stream``, one line per figure. Raises :class:`wedgejax.cli.UserError` for a
+    name that is not offered, an unknown format, or an output folder that cannot be made.
+    """
+    from wedgejax.cli import UserError
+
+    offered = available()
+    names = list(dict.fromkeys(names)) or offered
+    unknown = [n for n in names if n not in offered]
+    if unknown:
+        missing = [n for n in unknown if n in FIGURES]
+        note = f" ({', '.join(missing)}: module not installed yet)" if missing else ""
+        raise UserError(f"unknown figure {', '.join(map(repr, unknown))}{note}; valid names: {', '.join(offered)}")
+    if fmt not in FORMATS:
+        raise UserError(f"unknown format {fmt!r}; choose one of: {', '.join(FORMATS)}")
+    out_dir = pathlib.Path(out)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise UserError(f"cannot create the output folder {str(out_dir)!r}: {err.strerror or err}") from None
+    if not out_dir.is_dir():
+        raise UserError(f"--out {str(out_dir)!r} is not a folder")
+
+    written: list[pathlib.Path] = []
+    start = time.perf_counter()
+    mode = "quick" if quick else "full resolution"
+    for i, name in enumerate(names):
+        module = load(name)
+        print(f"{_bar(i, len(names))} {name}: {module.TITLE} ({mode}) ...", file=stream, flush=True)
+        t0 = time.perf_counter()
+        paths = module.make(out_dir, quick, fmt)
+        written.extend(paths)
+        shown = ", ".join(str(p) for p in paths)
+        print(f"{_bar(i + 1, len(names))} {name}: done in {time.perf_counter() - t0:.1f} s -> {shown}",
+              file=stream, flush=True)
+    print(f"wedgejax figures: {len(names)} figure(s), {len(written)} file(s) in {out_dir} "
+          f"({time.perf_counter() - start:.1f} s)", file=stream, flush=True)
+    return written
+
+
+def _handler(args) -> int:
+    if args.list:
+        for name in available():
+            print(f"{name:10s} {load(name).TITLE}")
+        return 0
+    run(args.names, args.out, args.quick, args.format)
+    return 0
+
+
+def register(subparsers) -> None:
+    """Add the ``figures`` verb."""
+    p = subparsers.add_parser(
+        "figures",
+        help="regenerate the paper's figures (PNG/PDF/SVG + the data behind each)",
+        description="Regenerate the figures of Ronsse, Lefevre & Sepulchre (2007) from the maps, with the "
+        "data behind each (JSON) beside it. Without names, makes all of them. "
+        "Names: " + ", ".join(available()) + ".",
+    )
+    p.add_argument("names", nargs="*", metavar="NAME", help="figures to make (default: all; see --list)")
+    p.add_argument("--quick", action="store_true", help="low resolution, all figures in about a minute")
+    p.add_argument("--out", default="figures", help="output folder (default: ./figures)")
+    p.add_argument("--format", default="png", help="image format: png (default), pdf or svg")
+    p.add_argument("--list", action="store_true", help="list the figure names and titles, make nothing")
+    p.set_defaults(func=_handler)
