@@ -27,7 +27,8 @@ VERB_MODULES = (
 MODEL_HELP = (
     "rotational: small-amplitude rotational wedge (Section V, amplitude in degrees); "
     "linear: edges vibrating along their normals (Section IV, amplitude in metres); "
-    "square: the cartoon square wedge of Fig. 5 (linear at theta = 45 deg)"
+    "square: the cartoon square wedge of Fig. 5 (linear at theta = 45 deg); "
+    "exact: the rotational wedge without the small-angle assumption (amplitude in degrees)"
 )
 
 
@@ -85,7 +86,7 @@ def check_model_arguments(model: str, n: int, m: int, theta_deg, e, amplitude=No
     from .family import MODELS
     from .params import check_amplitude, check_orbit_indices, check_positive, check_restitution, check_theta_deg
 
-    known = MODELS + (("exact",) if _has_exact() else ())
+    known = MODELS
     if model not in known:
         raise UserError(f"unknown model {model!r}; choose one of: {', '.join(known)}")
     try:
@@ -100,14 +101,6 @@ def check_model_arguments(model: str, n: int, m: int, theta_deg, e, amplitude=No
             check_positive(g, "g")
     except ValueError as err:
         raise UserError(str(err)) from None
-
-
-def _has_exact() -> bool:
-    try:
-        importlib.import_module("wedgejax.exact")
-    except ModuleNotFoundError:
-        return False
-    return True
 
 
 def amplitude_to_internal(model: str, amplitude):
@@ -141,7 +134,11 @@ def orbit_report(model: str, n: int, m: int, theta_deg: float, e: float, amplitu
 
     if model == "square":
         theta_deg = 45.0  # the cartoon of Fig. 5 is the square wedge whatever --theta says
-    a = analyse(model, n, m, np.deg2rad(theta_deg), e, amplitude_to_internal(model, amplitude), omega, g)
+    import jax
+
+    # One compiled call: eager evaluation of the exact model's nested solvers is several times slower.
+    run = jax.jit(analyse, static_argnums=(0, 1, 2))
+    a = run(model, n, m, np.deg2rad(theta_deg), e, amplitude_to_internal(model, amplitude), omega, g)
     reason = Reason(int(a.reason))
     exists = bool(a.exists)
     state = {k: _finite_or_none(v) for k, v in a.state._asdict().items()}

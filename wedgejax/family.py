@@ -9,7 +9,8 @@ Models (the ``--model`` names of the command line):
 
 * ``rotational``: small-amplitude rotational wedge (Section V), amplitude in radians;
 * ``linear``: sinusoidal actuation along the edges' normals (Section IV), amplitude in metres;
-* ``square``: the cartoon square wedge of Fig. 5, i.e. ``linear`` at theta = 45 deg (theta ignored).
+* ``square``: the cartoon square wedge of Fig. 5, i.e. ``linear`` at theta = 45 deg (theta ignored);
+* ``exact``: the rotational wedge without the small-angle assumption (:mod:`wedgejax.exact`).
 """
 
 from __future__ import annotations
@@ -24,8 +25,8 @@ from .orbits import Orbit, linear_orbit, rotational_orbit, square_orbit
 from .params import STANDARD_GRAVITY, State
 from .reasons import Reason
 
-MODELS = ("rotational", "linear", "square")
-AMPLITUDE_UNITS = {"rotational": "rad", "linear": "m", "square": "m"}
+MODELS = ("rotational", "linear", "square", "exact")
+AMPLITUDE_UNITS = {"rotational": "rad", "linear": "m", "square": "m", "exact": "rad"}
 
 
 def orbit_of(model: str, n: int, m: int, theta, e, amplitude, omega=2.0 * jnp.pi, g=STANDARD_GRAVITY) -> Orbit:

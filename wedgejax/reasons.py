@@ -21,6 +21,9 @@ class Reason(enum.IntEnum):
     NOT_CONVERGED = 6  # Newton did not converge to a periodic orbit
     NOT_FINITE = 7  # a NaN or infinity appeared
     NO_SOLUTION = 8  # the steady-state equations have no solution (e.g. no valid rho)
+    EDGE_OUT_OF_RANGE = 9  # exact model: an edge would pass the vertical or the horizontal
+    EARLIER_CROSSING = 10  # exact model: the ball meets a moving edge before the steady impact
+    GRAZING = 11  # exact model: the ball only grazes an edge; no certified impact
 
     @property
     def text(self) -> str:
@@ -38,6 +41,9 @@ _TEXT = {
     Reason.NOT_CONVERGED: "Newton did not converge",
     Reason.NOT_FINITE: "non-finite value",
     Reason.NO_SOLUTION: "steady-state equations have no solution",
+    Reason.EDGE_OUT_OF_RANGE: "an edge would pass the vertical or the horizontal",
+    Reason.EARLIER_CROSSING: "the ball meets a moving edge before the steady impact",
+    Reason.GRAZING: "the ball grazes an edge (no certified impact)",
 }
 
 
