@@ -171,88 +171,174 @@ def schur_cohn(poly: Array) -> Array:
     return jnp.stack(refl, axis=-1)
 
 
-def _quadratic_roots(b: Array, c: Array, cdtype) -> tuple[Array, Array]:
-    """Return the roots of ``z^2 + b z + c`` for real ``b, c``, without cancellation."""
+# The closed forms below work on real and imaginary parts as separate real arrays: XLA's CPU
+# code for complex square roots and divisions is scalar and many times slower than the same
+# arithmetic written out over real arrays.
+
+
+def _real_quadratic(b: Array, c: Array):
+    """Return ``(re1, im1, re2, im2)``: the roots of ``z^2 + b z + c`` for real ``b, c``, without cancellation."""
     disc = b * b - 4.0 * c
     sq = jnp.sqrt(jnp.abs(disc))
+    real = disc >= 0
     r1 = -(b + jnp.where(b >= 0, sq, -sq)) / 2.0  # the root of larger modulus
     r2 = jnp.where(r1 == 0, 0.0, c / jnp.where(r1 == 0, 1.0, r1))  # from the product of the roots
-    real = disc >= 0
-    z1 = jnp.where(real, r1, -b / 2.0) + 1j * jnp.where(real, 0.0, sq / 2.0)
-    z2 = jnp.where(real, r2, -b / 2.0) - 1j * jnp.where(real, 0.0, sq / 2.0)
-    return z1.astype(cdtype), z2.astype(cdtype)
+    im = jnp.where(real, 0.0, sq / 2.0)
+    return jnp.where(real, r1, -b / 2.0), im, jnp.where(real, r2, -b / 2.0), -im
 
 
-def _cubic_largest_real_root(b: Array, c: Array, d: Array) -> Array:
-    """Return the largest real root of ``u^3 + b u^2 + c u + d`` (Cardano / Viete, then Newton)."""
+def _complex_sqrt(x: Array, y: Array):
+    """Return the principal square root of ``x + i y`` as ``(re, im)``, without cancellation."""
+    m = jnp.hypot(x, y)
+    big = jnp.sqrt((m + jnp.abs(x)) / 2.0)
+    other = jnp.where(big == 0, 0.0, y / (2.0 * jnp.where(big == 0, 1.0, big)))
+    re = jnp.where(x >= 0, big, jnp.abs(other))
+    im = jnp.where(x >= 0, other, jnp.where(y >= 0, big, -big))
+    return re, im
+
+
+def _complex_divide(a: Array, b: Array, c: Array, d: Array):
+    """Return ``(a + i b) / (c + i d)`` as ``(re, im)`` (Smith's scaling, no overflow)."""
+    flip = jnp.abs(c) >= jnp.abs(d)
+    ratio = jnp.where(flip, d / jnp.where(c == 0, 1.0, c), c / jnp.where(d == 0, 1.0, d))
+    den = jnp.where(flip, c + d * ratio, d + c * ratio)
+    den = jnp.where(den == 0, 1.0, den)
+    re = jnp.where(flip, a + b * ratio, a * ratio + b) / den
+    im = jnp.where(flip, b - a * ratio, b * ratio - a) / den
+    return re, im
+
+
+def _computed_once(*xs):
+    """Return ``xs`` unchanged, but computed once and stored.
+
+    XLA counts ``sin``, ``cos``, products and sums as cheap and fuses a value's whole chain into
+    every consumer: the resolvent root below was recomputed in 15 fusions (root finding 3.5x
+    slower), the characteristic polynomial in each of its uses (3,400 operations a point in a
+    sweep instead of 2,200). A loop boundary is where fusion stops: a two-trip loop that adds
+    ``0.0`` (not an identity, which XLA would remove) stores the values. Adding zero changes
+    nothing but the sign of a zero; derivatives pass through unchanged.
+    """
+    xs = tuple(jnp.asarray(x) for x in xs)
+    floats = [i for i, x in enumerate(xs) if jnp.issubdtype(x.dtype, jnp.inexact)]
+    stored = jax.lax.fori_loop(0, 2, lambda i, v: tuple(x + 0.0 * i for x in v), tuple(xs[i] for i in floats))
+    out = list(xs)  # integer and boolean values pass as they are
+    for i, x in zip(floats, stored):
+        out[i] = x
+    return out[0] if len(out) == 1 else tuple(out)
+
+
+def _polish_cubic(u: Array, b: Array, c: Array, d: Array, steps: int = 2) -> Array:
+    """Return ``u`` after Newton steps on ``u^3 + b u^2 + c u + d`` (restores full relative accuracy).
+
+    The steps run in a loop, not unrolled, on purpose: a loop boundary makes ``u`` computed once
+    (see :func:`_computed_once`; the Cardano/Viete chain was copied into 15 consumers).
+    """
+
+    def step(_, u):
+        f = ((u + b) * u + c) * u + d
+        df = (3.0 * u + 2.0 * b) * u + c
+        u_new = u - f / jnp.where(df == 0, 1.0, df)
+        return jnp.where((df != 0) & jnp.isfinite(u_new), u_new, u)
+
+    return jax.lax.fori_loop(0, steps, step, u)
+
+
+def _cubic_dominant_real_root(b: Array, c: Array, d: Array) -> Array:
+    """Return the real root of largest modulus of ``u^3 + b u^2 + c u + d`` (Cardano / Viete, then Newton).
+
+    The root of largest modulus is the best conditioned one to deflate or to build a quartic's
+    factorisation from: near a multiple root the others cluster, and an error ``eps`` there
+    becomes ``sqrt(eps)`` in what is built from it.
+    """
     p = c - b * b / 3.0
     q = 2.0 * b**3 / 27.0 - b * c / 3.0 + d
     delta = (q / 2.0) ** 2 + (p / 3.0) ** 3
     # One real root (delta > 0): Cardano, with the cube roots combined without cancellation.
     big = -jnp.where(q >= 0, 1.0, -1.0) * jnp.cbrt(jnp.abs(q) / 2.0 + jnp.sqrt(jnp.maximum(delta, 0.0)))
     one_real = jnp.where(big == 0, 0.0, big - p / (3.0 * jnp.where(big == 0, 1.0, big)))
-    # Three real roots (delta <= 0, so p <= 0): Viete's trigonometric form, the largest branch.
+    # Three real roots (delta <= 0, so p <= 0): Viete's trigonometric form; the largest and the
+    # smallest are the candidates for the largest modulus.
     rt = jnp.sqrt(jnp.maximum(-p, 0.0) / 3.0)
     arg = jnp.where(rt == 0, 0.0, -q / (2.0 * jnp.where(rt == 0, 1.0, rt**3)))
-    three_real = 2.0 * rt * jnp.cos(jnp.arccos(jnp.clip(arg, -1.0, 1.0)) / 3.0)
-    u = jnp.where(delta > 0, one_real, three_real) - b / 3.0
-    for _ in range(2):  # Newton restores full relative accuracy lost to cancellation above
-        f = ((u + b) * u + c) * u + d
-        df = (3.0 * u + 2.0 * b) * u + c
-        u_new = u - f / jnp.where(df == 0, 1.0, df)
-        u = jnp.where((df != 0) & jnp.isfinite(u_new), u_new, u)
-    return u
+    third = jnp.arccos(jnp.clip(arg, -1.0, 1.0)) / 3.0
+    hi = 2.0 * rt * jnp.cos(third)
+    lo = 2.0 * rt * jnp.cos(third + 2.0 * jnp.pi / 3.0)
+    shift = b / 3.0
+    three_real = jnp.where(jnp.abs(hi - shift) >= jnp.abs(lo - shift), hi, lo)
+    return _polish_cubic(jnp.where(delta > 0, one_real, three_real) - shift, b, c, d)
 
 
-def _newton_polish(c: Array, z: Array, steps: int) -> Array:
-    """Return the roots ``z`` of the polynomial ``c`` (complex, highest power first) after Newton steps."""
+def _newton_polish(c: Array, re: Array, im: Array, steps: int):
+    """Return the roots ``re + i im`` of the real polynomial ``c`` (highest power first) after Newton steps.
+
+    A step is taken only where it is small (relative 1e-6): it removes the rounding of a closed
+    form; at a multiple root, where the derivative vanishes, Newton would throw the root away.
+    """
     d = c.shape[-1] - 1
     for _ in range(steps):
-        val = jnp.ones_like(z)
-        der = jnp.zeros_like(z)
+        vr, vi = jnp.ones_like(re), jnp.zeros_like(re)
+        dr, di = jnp.zeros_like(re), jnp.zeros_like(re)
         for i in range(1, d + 1):
-            der = der * z + val
-            val = val * z + c[..., i : i + 1]
-        w = val / jnp.where(der == 0, 1.0, der)
-        z = jnp.where((der != 0) & jnp.isfinite(w), z - w, z)
-    return z
+            dr, di = dr * re - di * im + vr, dr * im + di * re + vi
+            vr, vi = vr * re - vi * im + c[..., i : i + 1], vr * im + vi * re
+        wr, wi = _complex_divide(vr, vi, dr, di)
+        ok = ((dr != 0) | (di != 0)) & (jnp.hypot(wr, wi) <= 1e-6 * (1.0 + jnp.hypot(re, im)))
+        re, im = jnp.where(ok, re - wr, re), jnp.where(ok, im - wi, im)
+    return re, im
 
 
-def _cubic_roots(poly: Array, cdtype) -> Array:
+def _cubic_roots(poly: Array):
     a, b, c = poly[..., 1], poly[..., 2], poly[..., 3]
-    r = _cubic_largest_real_root(a, b, c)
+    r = _cubic_dominant_real_root(a, b, c)
     # Deflate: z^3 + a z^2 + b z + c = (z - r)(z^2 + (a + r) z + b + r (a + r)).
-    z1, z2 = _quadratic_roots(a + r, b + r * (a + r), cdtype)
-    return jnp.stack([r.astype(cdtype), z1, z2], axis=-1)
+    r1, i1, r2, i2 = _real_quadratic(a + r, b + r * (a + r))
+    return jnp.stack([r, r1, r2], axis=-1), jnp.stack([jnp.zeros_like(r), i1, i2], axis=-1)
 
 
-def _quartic_roots(poly: Array, cdtype) -> Array:
-    """Ferrari-Descartes: shift out the cubic term, factor into two real quadratics via the resolvent."""
+def _quartic_roots(poly: Array):
+    """Ferrari-Descartes: shift out the cubic term, factor into two quadratics via the resolvent."""
     a, b, c, d = poly[..., 1], poly[..., 2], poly[..., 3], poly[..., 4]
     a4 = a / 4.0
     # z = y - a/4: y^4 + P y^2 + Q y + R.
     p = b - 6.0 * a4 * a4
     q = c - 2.0 * b * a4 + 8.0 * a4**3
     r = d - c * a4 + b * a4 * a4 - 3.0 * a4**4
-    # y^4 + P y^2 + Q y + R = (y^2 + s y + t)(y^2 - s y + v) with u = s^2 a root of the resolvent
-    # u^3 + 2P u^2 + (P^2 - 4R) u - Q^2; its largest root is >= 0, so s, t, v are real.
-    u = jnp.maximum(_cubic_largest_real_root(2.0 * p, p * p - 4.0 * r, -q * q), 0.0)
-    s = jnp.sqrt(u)
-    flat = s == 0  # then Q = 0 and P^2 >= 4R: a biquadratic with real t, v
+    # y^4 + P y^2 + Q y + R = (y^2 + s y + t)(y^2 - s y + v) where u = s^2 solves the resolvent
+    # u^3 + 2P u^2 + (P^2 - 4R) u - Q^2 = 0, whose roots are (y_i + y_j)^2 over the ways of pairing
+    # the roots. The real one of largest modulus is simple even where the quartic is a perfect
+    # square (the square wedge: both pairings {a, -a} give a double root 0).
+    u = _cubic_dominant_real_root(2.0 * p, p * p - 4.0 * r, -q * q)
+    # u >= 0: s real, two real quadratic factors.
+    s = jnp.sqrt(jnp.maximum(u, 0.0))
+    flat = s == 0  # Q = 0, the other resolvent roots complex: a biquadratic, t v = R, t + v = P
     q_s = q / jnp.where(flat, 1.0, s)
     half = jnp.sqrt(jnp.maximum(p * p - 4.0 * r, 0.0))
     t = jnp.where(flat, (p - half) / 2.0, (p + u - q_s) / 2.0)
     v = jnp.where(flat, (p + half) / 2.0, (p + u + q_s) / 2.0)
-    z1, z2 = _quadratic_roots(s, t, cdtype)
-    z3, z4 = _quadratic_roots(-s, v, cdtype)
-    return jnp.stack([z1, z2, z3, z4], axis=-1) - a4[..., None].astype(cdtype)
+    a1, b1, a2, b2 = _real_quadratic(s, t)
+    a3, b3, a4_, b4 = _real_quadratic(-s, v)
+    # u < 0: s = i sigma, t = alpha + i beta, v = conj(t); the second factor is the conjugate of the
+    # first, so its roots are the conjugates: solve y^2 + i sigma y + t = 0 only.
+    sigma = jnp.sqrt(jnp.maximum(-u, 0.0))
+    alpha = (p + u) / 2.0
+    beta = q / (2.0 * jnp.where(sigma == 0, 1.0, sigma))
+    wr, wi = _complex_sqrt(-sigma * sigma - 4.0 * alpha, -4.0 * beta)  # sqrt of the discriminant
+    sign = jnp.where(wi >= 0, 1.0, -1.0)  # the sign that avoids cancellation with i sigma
+    c1r, c1i = -sign * wr / 2.0, -(sigma + sign * wi) / 2.0  # the root of larger modulus
+    c2r, c2i = _complex_divide(alpha, beta, c1r, c1i)  # from the product of the roots
+    neg = u < 0
+    re = jnp.stack([jnp.where(neg, c1r, a1), jnp.where(neg, c2r, a2), jnp.where(neg, c1r, a3),
+                    jnp.where(neg, c2r, a4_)], axis=-1) - a4[..., None]
+    im = jnp.stack([jnp.where(neg, c1i, b1), jnp.where(neg, c2i, b2), jnp.where(neg, -c1i, b3),
+                    jnp.where(neg, -c2i, b4)], axis=-1)
+    return re, im
 
 
 def polynomial_roots(poly: Array, iterations: int = 80) -> Array:
     """Return the complex roots of a monic real polynomial (highest power first), shape ``(..., d)``.
 
     Degrees up to 4 in closed form (quadratic formula; Cardano/Viete for cubics; Ferrari-Descartes
-    for quartics, via two real quadratic factors), each root polished by one Newton step on the
+    for quartics, via two quadratic factors), each root polished by one Newton step on the
     polynomial; higher degrees by ``iterations`` steps of the Aberth-Ehrlich simultaneous
     iteration. Only arithmetic, no eigen-solver: it runs on any device, and under ``vmap`` the
     closed forms cost a small fraction of an iteration scheme. Roots agree with
@@ -274,8 +360,9 @@ def polynomial_roots(poly: Array, iterations: int = 80) -> Array:
         return jnp.stack([r1, r2], axis=-1)
     if d in (3, 4):
         real = jnp.real(poly) if jnp.iscomplexobj(poly) else poly
-        z = _cubic_roots(real, cdtype) if d == 3 else _quartic_roots(real, cdtype)
-        return _newton_polish(c, z, 1)
+        re, im = _cubic_roots(real) if d == 3 else _quartic_roots(real)
+        re, im = _newton_polish(real, re, im, 1)
+        return jax.lax.complex(re, im).astype(cdtype)
     radius = jnp.maximum(jnp.abs(c[..., -1]) ** (1.0 / d), 1e-3)
     angles = 2.0 * jnp.pi * jnp.arange(d) / d + 0.4
     z = radius[..., None] * jnp.exp(1j * angles).astype(cdtype)
@@ -378,7 +465,7 @@ def analyse(jac: Array, exists: Array, conservative: Array, unit_multiplier: Arr
     """
     d = jac.shape[-1]
     jac = jnp.where(exists[..., None, None], jac, jnp.eye(d, dtype=jac.dtype) * 0.5)
-    poly = characteristic_polynomial(jac)
+    poly = _computed_once(characteristic_polynomial(jac))  # used by every test below
     jury = schur_cohn(poly)
     roots = differentiable_roots(poly)
     # The class is discrete: no derivative flows through the tests (their square roots would turn
