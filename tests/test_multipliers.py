@@ -242,17 +242,17 @@ def test_fig_8b_square_21_orbit_needs_e_above_about_0_7():
 def test_roots_and_jury_against_numpy():
     rng = np.random.default_rng(1)
     for d in (2, 3, 4):
-        for _ in range(200):
-            mat = rng.normal(0, 0.6, (d, d))
-            poly = np.asarray(characteristic_polynomial(jnp.asarray(mat)))
+        mats = rng.normal(0, 0.6, (300, d, d))
+        polys = np.asarray(jax.jit(jax.vmap(characteristic_polynomial))(jnp.asarray(mats)))
+        roots = np.asarray(jax.jit(jax.vmap(polynomial_roots))(jnp.asarray(polys)))
+        jury = np.asarray(jax.jit(jax.vmap(schur_cohn))(jnp.asarray(polys)))
+        for mat, poly, root, refl in zip(mats, polys, roots, jury):
             np.testing.assert_allclose(poly, np.poly(mat), atol=1e-12)
             eig = np.linalg.eigvals(mat)
-            roots = np.asarray(polynomial_roots(jnp.asarray(poly)))
-            np.testing.assert_allclose(np.sort(np.abs(roots)), np.sort(np.abs(eig)), atol=1e-7)
+            assert_same_roots(root, eig, atol=1e-7)
             radius = np.max(np.abs(eig))
             if abs(radius - 1.0) > 1e-9:
-                jury_stable = bool(np.all(np.abs(np.asarray(schur_cohn(jnp.asarray(poly)))) < 1))
-                assert jury_stable == (radius < 1.0)
+                assert bool(np.all(np.abs(refl) < 1)) == (radius < 1.0)
 
 
 def test_schur_cohn_on_polynomials_with_known_roots():
@@ -293,22 +293,26 @@ def test_elastic_driven_maps_are_reciprocal_and_never_exponentially_stable():
 
     The class is decided from the polynomial's structure; check it against numpy's eigenvalues.
     """
-    thetas = np.array([20.0, 30.0, 40.0, 45.0]) * DEG
-    amps = np.linspace(2.0, 40.0, 20) * DEG
+    th, amp = np.meshgrid(np.array([20.0, 30.0, 40.0, 45.0]) * DEG, np.linspace(2.0, 40.0, 20) * DEG)
+    th, amp = jnp.asarray(th.ravel()), jnp.asarray(amp.ravel())
+    families = {
+        "rotational": lambda t, a: ob.rotational_orbit(1, 1, t, 1.0, a),
+        "linear": lambda t, a: ob.linear_orbit(1, 1, t, 1.0, 3.0 * a),
+        "ball": lambda t, a: ob.ball_orbit(1, 1.0, a),
+    }
     seen = set()
-    for theta in thetas:
-        for amplitude in amps:
-            for orbit in (ob.rotational_orbit(1, 1, theta, 1.0, amplitude),
-                          ob.linear_orbit(1, 1, theta, 1.0, float(amplitude) * 3),
-                          ob.ball_orbit(1, 1.0, float(amplitude))):
-                if not bool(orbit.exists):
-                    continue
-                res = orbit_stability(orbit)
-                poly = np.asarray(res.polynomial)
-                np.testing.assert_allclose(poly, poly[::-1], atol=1e-10 * np.max(np.abs(poly)))
-                eig = np.linalg.eigvals(np.asarray(jacobian(orbit)))
-                on_circle = np.all(np.abs(np.abs(eig) - 1.0) < 1e-6)
-                cls = int(res.stability)
-                assert cls == (Stability.MARGINAL if on_circle else Stability.UNSTABLE)
-                seen.add(cls)
+    for make in families.values():
+        def one(t, a, make=make):
+            orbit = make(t, a)
+            return orbit.exists, orbit_stability(orbit), jacobian(orbit)
+
+        exists, res, jac = jax.jit(jax.vmap(one))(th, amp)
+        for k in np.flatnonzero(np.asarray(exists)):
+            poly = np.asarray(res.polynomial[k])
+            np.testing.assert_allclose(poly, poly[::-1], atol=1e-10 * np.max(np.abs(poly)))
+            eig = np.linalg.eigvals(np.asarray(jac[k]))
+            on_circle = np.all(np.abs(np.abs(eig) - 1.0) < 1e-6)
+            cls = int(res.stability[k])
+            assert cls == (Stability.MARGINAL if on_circle else Stability.UNSTABLE)
+            seen.add(cls)
     assert seen == {Stability.MARGINAL, Stability.UNSTABLE}

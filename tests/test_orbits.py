@@ -196,18 +196,22 @@ def test_table_one():
 
 def test_rho_solve_finds_roots_next_to_the_existence_edge():
     """Fig. 11's lower edge: the (2,1) orbit exists on the whole amplitude range above its edge."""
-    amps = np.linspace(7.45, 7.6, 7) * DEG
-    for a in amps:
-        orbit = ob.rotational_orbit(2, 1, 43 * DEG, 0.5, a)
-        assert_fixed(orbit)
+    amps = jnp.asarray(np.linspace(7.45, 7.6, 7) * DEG)
+    orbits = jax.jit(jax.vmap(lambda a: ob.rotational_orbit(2, 1, 43 * DEG, 0.5, a)))(amps)
+    assert np.all(np.asarray(orbits.exists))
+    nxt, _ = jax.vmap(lambda o: iterate(o.state, o.params, 2))(orbits)
+    diff = np.array(nxt.vector() - orbits.state.vector())
+    diff[:, 3] = np.asarray(wrap_angle(diff[:, 3]))
+    assert np.max(np.abs(diff[:, :3]) / np.asarray(orbits.state.vn)[:, None]) < 1e-10
+    assert np.max(np.abs(diff[:, 3])) < 1e-10
 
 
 def test_rho_solve_keeps_the_orbit_identity():
     """At 45 deg the (3,1) family meets the (3,2) orbit at rho = 3: never return that one as (3,1)."""
-    for a in np.linspace(5.0, 30.0, 11) * DEG:
-        orbit = ob.rotational_orbit(3, 1, 45 * DEG, 0.02, a)
-        if bool(orbit.exists):
-            ratio = float(orbit.flight_times[0] / orbit.flight_times[1])
-            assert ratio == pytest.approx(1 / 5, rel=1e-6)
-        else:
-            assert int(orbit.reason) in (Reason.NO_SOLUTION, Reason.BELOW_MINIMUM_AMPLITUDE)
+    amps = jnp.asarray(np.linspace(5.0, 30.0, 11) * DEG)
+    orbits = jax.jit(jax.vmap(lambda a: ob.rotational_orbit(3, 1, 45 * DEG, 0.02, a)))(amps)
+    exists = np.asarray(orbits.exists)
+    assert exists.any()
+    ratio = np.asarray(orbits.flight_times[:, 0] / orbits.flight_times[:, 1])[exists]
+    np.testing.assert_allclose(ratio, 1 / 5, rtol=1e-6)
+    assert set(np.asarray(orbits.reason)[~exists]) <= {Reason.NO_SOLUTION, Reason.BELOW_MINIMUM_AMPLITUDE}

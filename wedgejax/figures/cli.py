@@ -20,7 +20,7 @@ def _bar(done: int, total: int, width: int = 20) -> str:
     return "[" + "#" * filled + "-" * (width - filled) + f"] {done}/{total}"
 
 
-def run(names, out: str, quick: bool, fmt: str, stream=sys.stderr) -> list[pathlib.Path]:
+def run(names, out: str, quick: bool, fmt: str, stream=None) -> list[pathlib.Path]:
     """Make the figures ``names`` (all offered ones if empty) into ``out``; return the files written.
 
     Progress goes to ``stream``, one line per figure. Raises :class:`wedgejax.cli.UserError` for a
@@ -37,6 +37,7 @@ def run(names, out: str, quick: bool, fmt: str, stream=sys.stderr) -> list[pathl
         raise UserError(f"unknown figure {', '.join(map(repr, unknown))}{note}; valid names: {', '.join(offered)}")
     if fmt not in FORMATS:
         raise UserError(f"unknown format {fmt!r}; choose one of: {', '.join(FORMATS)}")
+    stream = sys.stderr if stream is None else stream  # looked up now: sys.stderr may have been replaced
     out_dir = pathlib.Path(out)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
