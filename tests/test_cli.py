@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from wedgejax import orbits as ob
-from wedgejax.cli import main, parse_grid, UserError
+from wedgejax.cli import UserError, main, parse_grid
 from wedgejax.multipliers import orbit_stability
 
 DEG = np.pi / 180

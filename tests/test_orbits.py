@@ -143,7 +143,8 @@ def test_newton_finds_the_orbit_from_a_perturbed_seed():
     seed = State(*(s * (1 + 0.02 * k) for k, s in enumerate(orbit.state, start=1)))
     found = ob.find_orbit(orbit.params, seed, 2)
     assert bool(found.exists)
-    np.testing.assert_allclose(np.asarray(found.state.vector()), np.asarray(orbit.state.vector()), rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(np.asarray(found.state.vector()), np.asarray(orbit.state.vector()),
+                               rtol=1e-9, atol=1e-10)
     assert abs(float(wrap_angle(found.params.phi_left - orbit.params.phi_left))) < 1e-9
 
 

@@ -25,7 +25,7 @@ CHUNK = 64  # six chunks: enough to share between devices and processes
 FIELDS = ("exists", "reason", "stability", "spectral_radius", "state", "flight_times", "multipliers")
 TIMEOUT = 240  # seconds; generous for a shared 2-core machine, the runs take a few seconds
 
-PRELUDE = """
+PRELUDE = f"""
 import json, sys
 import numpy as np
 import jax
@@ -34,12 +34,12 @@ DEG = np.pi / 180
 THETA = np.linspace(5.0, 60.0, 12) * DEG
 E = np.array([0.0, 0.5, 0.9])
 AMPLITUDE = np.linspace(0.5, 40.0, 10) * DEG
-FIELDS = {fields!r}
+FIELDS = {FIELDS!r}
 def dump(atlas, path):
     np.savez(path, **{{f: getattr(atlas, f) for f in FIELDS}})
     with open(path + ".json", "w") as fh:
         json.dump(atlas.run, fh)
-""".format(fields=FIELDS)
+"""
 
 
 @pytest.fixture(scope="module")
@@ -99,15 +99,15 @@ def _free_port() -> int:
 
 def test_two_jax_distributed_processes_share_the_chunks(reference, tmp_path):
     out = tmp_path / "atlas.npz"
-    script = """
+    script = f"""
     pid, port, out, dump_path = int(sys.argv[1]), sys.argv[2], sys.argv[3], sys.argv[4]
     jax.distributed.initialize(coordinator_address="127.0.0.1:" + port, num_processes=2, process_id=pid,
                                initialization_timeout=120)
     from wedgejax.sweep import sweep
-    atlas = sweep("rotational", 1, 1, THETA, E, AMPLITUDE, chunk_size={chunk}, multipliers=True, progress=False,
+    atlas = sweep("rotational", 1, 1, THETA, E, AMPLITUDE, chunk_size={CHUNK}, multipliers=True, progress=False,
                   out=out)
     dump(atlas, dump_path)
-    """.format(chunk=CHUNK)
+    """
     code = PRELUDE + textwrap.dedent(script)
     for attempt in range(2):  # a port taken between choosing and binding it: try once more
         port = str(_free_port())

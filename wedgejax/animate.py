@@ -159,7 +159,10 @@ def write_animation(frames: Frames, out, fps: float = 20.0, dpi: int = 80, title
 
 def animate(start, params, out, duration: float = 4.0, fps: float = 20.0, pucks: int = 1,
             separation: float | None = None, dpi: int = 80, title: str | None = None, edge: int = 0) -> pathlib.Path:
-    """Simulate from ``start`` and write the animation to ``out``: :func:`juggling_frames` then :func:`write_animation`."""
+    """Simulate from ``start`` and write the animation to ``out``.
+
+    :func:`juggling_frames` then :func:`write_animation`.
+    """
     frames = juggling_frames(start, params, duration, fps, pucks, separation, edge)
     return write_animation(frames, out, fps, dpi, title)
 

@@ -59,7 +59,7 @@ class Point(NamedTuple):
     omega: Array
     g: Array
 
-    def at(self, name: str, value) -> "Point":
+    def at(self, name: str, value) -> Point:
         """Return the point with parameter ``name`` set to ``value``."""
         return self._replace(**{name: value})
 

@@ -68,8 +68,10 @@ def add_model_arguments(parser: argparse.ArgumentParser, *, grids: bool = False,
     """Add ``--model --n --m --theta --e --amplitude --omega --g`` with their units."""
     value = "START:STOP:COUNT or a number" if grids else "a number"
     parser.add_argument("--model", default="rotational", help=MODEL_HELP)
-    parser.add_argument("--n", type=int, default=1, help="frequency-locking index n >= 1: n drive periods per period (37)")
-    parser.add_argument("--m", type=int, default=1, help="index 1 <= m <= n: right-to-left flight of (2m - 1) half periods (38)")
+    parser.add_argument("--n", type=int, default=1,
+                        help="frequency-locking index n >= 1: n drive periods per period (37)")
+    parser.add_argument("--m", type=int, default=1,
+                        help="index 1 <= m <= n: right-to-left flight of (2m - 1) half periods (38)")
     parser.add_argument("--theta", default="30", help=f"edge angle from the vertical, degrees in (0, 90) ({value})")
     parser.add_argument("--e", default="0.5", help=f"coefficient of restitution in [0, 1] ({value})")
     if amplitude:
@@ -77,7 +79,8 @@ def add_model_arguments(parser: argparse.ArgumentParser, *, grids: bool = False,
             "--amplitude", default="10",
             help=f"drive amplitude: degrees for rotational, metres for linear/square ({value})",
         )
-    parser.add_argument("--omega", type=float, default=2.0 * math.pi, help="drive frequency omega, rad/s (default 2 pi)")
+    parser.add_argument("--omega", type=float, default=2.0 * math.pi,
+                        help="drive frequency omega, rad/s (default 2 pi)")
     parser.add_argument("--g", type=float, default=9.81, help="gravity, m/s^2 (default 9.81)")
 
 
@@ -126,7 +129,9 @@ def _finite_or_none(x):
     return x if math.isfinite(x) else None
 
 
-def orbit_report(model: str, n: int, m: int, theta_deg: float, e: float, amplitude: float, omega: float, g: float) -> dict:
+def orbit_report(
+    model: str, n: int, m: int, theta_deg: float, e: float, amplitude: float, omega: float, g: float
+) -> dict:
     """Return the JSON-ready description of one orbit (the output of ``wedgejax orbit``)."""
     from .family import analyse
     from .multipliers import LABELS
@@ -168,7 +173,8 @@ def orbit_report(model: str, n: int, m: int, theta_deg: float, e: float, amplitu
     return report
 
 
-def _single(text: str, name: str) -> float:
+def parse_number(text: str, name: str) -> float:
+    """Parse one number given on the command line (``parse_grid`` syntax, exactly one value)."""
     values = parse_grid(text, name)
     if values.size != 1:
         raise UserError(f"--{name} {text}: give a single number here")
@@ -176,13 +182,15 @@ def _single(text: str, name: str) -> float:
 
 
 def _run_orbit(args) -> int:
-    theta, e, amplitude = _single(args.theta, "theta"), _single(args.e, "e"), _single(args.amplitude, "amplitude")
+    theta, e = parse_number(args.theta, "theta"), parse_number(args.e, "e")
+    amplitude = parse_number(args.amplitude, "amplitude")
     check_model_arguments(args.model, args.n, args.m, theta, e, amplitude, args.omega, args.g)
     report = orbit_report(args.model, args.n, args.m, theta, e, amplitude, args.omega, args.g)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
-        print(f"{args.model} ({args.n}, {args.m}) orbit at theta = {report['parameters']['theta_deg']:g} deg, e = {e:g}, "
+        theta_used = report["parameters"]["theta_deg"]
+        print(f"{args.model} ({args.n}, {args.m}) orbit at theta = {theta_used:g} deg, e = {e:g}, "
               f"amplitude = {amplitude:g} {amplitude_unit(args.model)}")
         if not report["exists"]:
             print(f"  no orbit: {report['reason_text']}")

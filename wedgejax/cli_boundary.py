@@ -15,18 +15,18 @@ import os
 
 import numpy as np
 
-from .cli import (UserError, add_model_arguments, amplitude_to_internal, amplitude_unit, check_model_arguments,
-                  parse_grid)
+from .cli import (
+    UserError,
+    add_model_arguments,
+    amplitude_to_internal,
+    amplitude_unit,
+    check_model_arguments,
+    parse_number,
+)
 
 PARAMS = ("amplitude", "theta", "e")
 DEFAULT_RANGES = {"theta": "1:89", "e": "0:1", ("amplitude", "deg"): "0.1:45", ("amplitude", "m"): "0.001:2"}
 
-
-def _number(text: str, name: str) -> float:
-    values = parse_grid(text, name)
-    if values.size != 1:
-        raise UserError(f"--{name} {text}: give a single number here")
-    return float(values[0])
 
 
 def _range(text: str, name: str) -> tuple:
@@ -69,8 +69,8 @@ def _default_range(model: str, param: str) -> str:
 
 def _fixed_values(args) -> dict:
     """Return the command line's theta (deg), e and amplitude (CLI units) as numbers."""
-    return {"theta": _number(args.theta, "theta"), "e": _number(args.e, "e"),
-            "amplitude": _number(args.amplitude, "amplitude")}
+    return {"theta": parse_number(args.theta, "theta"), "e": parse_number(args.e, "e"),
+            "amplitude": parse_number(args.amplitude, "amplitude")}
 
 
 def _check(args, fixed: dict, ranges: dict) -> None:
@@ -241,7 +241,7 @@ def _run_trace(args) -> int:
 def _run_design(args) -> int:
     from .optimise import design
 
-    e = _number(args.e, "e")
+    e = parse_number(args.e, "e")
     theta_range = _range(args.theta_range, "theta-range")
     amp_range = _range(args.amplitude_range or _default_range(args.model, "amplitude"), "amplitude-range")
     for t in theta_range:
@@ -309,7 +309,7 @@ def _run_calibrate(args) -> int:
 
     items = _observations(args.observations, args.model)
     amp_range = _range(args.amplitude_range or _default_range(args.model, "amplitude"), "amplitude-range")
-    e0 = _number(args.e0, "e0")
+    e0 = parse_number(args.e0, "e0")
     if not 0.0 < e0 < 1.0:
         raise UserError(f"--e0 {e0:g}: must lie in (0, 1)")
     for theta, low, high in items:

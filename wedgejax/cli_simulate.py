@@ -15,21 +15,24 @@ import pathlib
 
 import numpy as np
 
-from .cli import UserError, add_model_arguments, amplitude_to_internal, amplitude_unit, check_model_arguments, parse_grid
+from .cli import (
+    UserError,
+    add_model_arguments,
+    amplitude_to_internal,
+    amplitude_unit,
+    check_model_arguments,
+    parse_grid,
+    parse_number,
+)
 
 IMAGE_SUFFIXES = (".png", ".pdf", ".svg")
 
 
-def _number(text: str, name: str) -> float:
-    values = parse_grid(text, name)
-    if values.size != 1:
-        raise UserError(f"--{name} {text}: give a single number here")
-    return float(values[0])
-
 
 def _model_point(args) -> dict:
     """Validate the model arguments and return them as numbers (degrees and the CLI's units)."""
-    theta, e, amplitude = _number(args.theta, "theta"), _number(args.e, "e"), _number(args.amplitude, "amplitude")
+    theta, e = parse_number(args.theta, "theta"), parse_number(args.e, "e")
+    amplitude = parse_number(args.amplitude, "amplitude")
     check_model_arguments(args.model, args.n, args.m, theta, e, amplitude, args.omega, args.g)
     return {"model": args.model, "n": args.n, "m": args.m, "theta_deg": theta, "e": e,
             f"amplitude_{amplitude_unit(args.model)}": amplitude, "omega_rad_per_s": args.omega,
@@ -44,9 +47,9 @@ def _orbit(point: dict):
     from .reasons import Reason
 
     # Compiled: the rho solve of (52) runs several times faster than op by op.
-    orbit = jax.jit(orbit_of, static_argnums=(0, 1, 2))(point["model"], point["n"], point["m"], math.radians(point["theta_deg"]), point["e"],
-                     amplitude_to_internal(point["model"], point["_amplitude"]), point["omega_rad_per_s"],
-                     point["g_m_per_s2"])
+    orbit = jax.jit(orbit_of, static_argnums=(0, 1, 2))(
+        point["model"], point["n"], point["m"], math.radians(point["theta_deg"]), point["e"],
+        amplitude_to_internal(point["model"], point["_amplitude"]), point["omega_rad_per_s"], point["g_m_per_s2"])
     if not bool(orbit.exists):
         reason = Reason(int(orbit.reason))
         raise UserError(f"the ({point['n']}, {point['m']}) {point['model']} orbit does not exist at these parameters "

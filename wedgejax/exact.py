@@ -96,7 +96,7 @@ class ExactWedge(NamedTuple):
     active_coordinates = 4
 
     @staticmethod
-    def step(state: State, params: "ExactWedge", edge=0):
+    def step(state: State, params: ExactWedge, edge=0):
         return exact_step(state, params, edge)
 
     def conservative(self):
@@ -644,7 +644,7 @@ def exact_orbit(n: int, m: int, theta, e, amplitude, omega=TWO_PI, g=STANDARD_GR
 BATCH = 256  # points per compiled call of the interval scans (padded), so each model compiles once
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _classifier(model: str, n: int, m: int):
     from .family import analyse
 

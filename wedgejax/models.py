@@ -13,7 +13,8 @@ vertex, or is not leaving the edge) give NaN states; :func:`step_reason` says wh
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import jax.numpy as jnp
 from jax import Array
@@ -34,7 +35,7 @@ class BallState(NamedTuple):
         return jnp.stack(jnp.broadcast_arrays(*self), axis=-1)
 
     @classmethod
-    def from_vector(cls, x: Array) -> "BallState":
+    def from_vector(cls, x: Array) -> BallState:
         return cls(x[..., 0], x[..., 1])
 
 

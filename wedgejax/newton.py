@@ -8,7 +8,8 @@ the returned flag says whether the residual reached the tolerance, and callers m
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp

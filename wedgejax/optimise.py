@@ -39,8 +39,8 @@ from .boundary import (
     plane_frame,
     point_polynomial,
 )
-from .multipliers import LABELS, polynomial_roots
 from .family import analyse
+from .multipliers import LABELS, polynomial_roots
 from .params import STANDARD_GRAVITY
 
 

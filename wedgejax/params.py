@@ -41,7 +41,7 @@ class State(NamedTuple):
         return jnp.stack(jnp.broadcast_arrays(*self), axis=-1)
 
     @classmethod
-    def from_vector(cls, x: Array) -> "State":
+    def from_vector(cls, x: Array) -> State:
         """Inverse of :meth:`vector`."""
         return cls(x[..., 0], x[..., 1], x[..., 2], x[..., 3])
 

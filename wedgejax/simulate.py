@@ -448,8 +448,9 @@ def fit_decay_rate(distances: Array, transient: int | None, floor, cap) -> Array
 
     ``D_j`` is the root-mean-square over directions of ``distances[j]``. The fit uses the periods
     before the distance first leaves ``(floor, cap)``, less the first ``transient`` of them (where the
-    faster-decaying directions still matter; at most a third of them; a third by default, ``None``): below ``floor`` round-off dominates, above
-    ``cap`` the dynamics are no longer linear. NaN with fewer than 3 usable periods.
+    faster-decaying directions still matter; at most a third of them; a third by default, ``None``):
+    below ``floor`` round-off dominates, above ``cap`` the dynamics are no longer linear. NaN with fewer
+    than 3 usable periods.
     """
     rms = jnp.sqrt(jnp.mean(distances**2, axis=-1))
     j = jnp.arange(1, rms.shape[0] + 1, dtype=rms.dtype)

@@ -42,8 +42,9 @@ import shutil
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -592,7 +593,7 @@ def map_grid(point: Callable, axes, constants=(), *, chunk_size: int = 100_000, 
 # ----------------------------------------------------------------------------------------
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _point_function(model: str, n: int, m: int, with_state: bool, with_multipliers: bool) -> Callable:
     """Return the per-point function of a family sweep (one object per key, so compilations are reused)."""
 

@@ -200,7 +200,7 @@ def chunked(kernel, arrays, constants=(), chunk: int = CHUNK):
     return tuple(np.concatenate(parts)[:total].reshape(shape) for parts in zip(*pieces))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _square_kernel(model: str, n: int, m: int):
     import jax
 
@@ -227,7 +227,7 @@ def square_points(model: str, n: int, m: int, e, amplitude, omega=TWO_PI, g=G) -
     return Atlas(*chunked(_square_kernel(model, n, m), (e, amplitude), (float(omega), float(g))))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _family_kernel(model: str, n: int, m: int):
     import jax
 

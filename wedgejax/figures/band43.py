@@ -69,7 +69,7 @@ def ball_orbit(n: int, e, gamma, omega=_common.TWO_PI, g=_common.G):
     return Orbit(state, times, BouncingBall(e, gamma * g / omega**2, omega, g), reason)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _ball_kernel():
     import jax
 

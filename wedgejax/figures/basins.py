@@ -190,7 +190,8 @@ def compute(quick: bool) -> dict:
     data["comparison"] = {
         "omega_ratio_period_two_over_one": two["omega_rad_per_s"] / one["omega_rad_per_s"],
         "omega_ratio_closed_form_sqrt_rho_4_minus_rho": math.sqrt(two["rho"] * (4 - two["rho"])),
-        "area_ratio_rad": two["target_area_rad_times_relative_velocity"] / one["target_area_rad_times_relative_velocity"],
+        "area_ratio_rad": (two["target_area_rad_times_relative_velocity"]
+                           / one["target_area_rad_times_relative_velocity"]),
         "area_ratio_ms": two["target_area_ms_times_relative_velocity"] / one["target_area_ms_times_relative_velocity"],
         "phase_width_ratio_rad": two["phase_width_rad"] / one["phase_width_rad"],
         "phase_width_ratio_ms": two["phase_width_ms"] / one["phase_width_ms"],

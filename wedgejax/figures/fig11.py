@@ -32,7 +32,7 @@ PERTURBATION = 1e-7
 PERIODS = 60
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _check_kernel(periods: int):
     import jax
     import jax.numpy as jnp

@@ -26,7 +26,7 @@ THETA_CRITICAL_DEG = math.degrees(math.atan(math.sqrt(math.sqrt(5.0) - 2.0)))
 TAU_RANGE = (0.1, 10.0)  # log scale: tau_2 = 1 / tau_1 maps the plot onto itself
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _kernel():
     import jax
 

@@ -41,7 +41,7 @@ def panel(n: int, m: int, theta_deg: np.ndarray, amplitude_deg: np.ndarray, rest
     return atlas
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _hugging_kernel(n: int, m: int):
     import jax
 
