@@ -393,6 +393,24 @@ def test_vmapped_sweep_flags_inadmissible_points():
     assert {int(r) for r in reason} >= {Reason.OK, ex.EDGE_OUT_OF_RANGE, Reason.BELOW_MINIMUM_AMPLITUDE}
 
 
+def test_sweep_of_the_exact_model_equals_its_point_analyses(tmp_path):
+    """`--model exact` through the sweep engine: same classes and radii as the point analyses."""
+    from wedgejax.sweep import load_atlas, save_atlas, sweep
+
+    thetas = np.array([20.0, 30.0, 80.0]) * DEG
+    amps = np.array([1.0, 4.5, 8.0, 12.0]) * DEG
+    atlas = sweep("exact", 1, 1, thetas, 0.7, amps, chunk_size=64, progress=False)
+    th, aa = np.meshgrid(thetas, amps, indexing="ij")
+    cls, rho, reason, _ = ex.classify("exact", 1, 1, th.ravel(), np.full(th.size, 0.7), aa.ravel())
+    np.testing.assert_array_equal(np.asarray(atlas.stability)[:, 0, :].ravel(), np.asarray(cls))
+    np.testing.assert_array_equal(np.asarray(atlas.reason)[:, 0, :].ravel(), np.asarray(reason))
+    np.testing.assert_allclose(np.asarray(atlas.spectral_radius)[:, 0, :].ravel(), np.asarray(rho), rtol=1e-12)
+    assert not np.any(np.asarray(atlas.stable) & ~np.asarray(atlas.exists))
+    path = tmp_path / "exact.npz"
+    save_atlas(path, atlas)
+    np.testing.assert_array_equal(np.asarray(load_atlas(path).stability), np.asarray(atlas.stability))
+
+
 def test_stable_intervals_shift_up_and_converge_to_the_small_angle_ones_at_high_e():
     thetas = np.full(3, 30 * DEG)
     es = np.array([0.5, 0.9, 0.98])
