@@ -1,5 +1,10 @@
 """wedgejax: exact, differentiable stability analysis of bounce juggling in a wedge billiard.
 
+The core (maps, orbits, multipliers) is re-exported here; the layers above it are modules of their
+own: ``wedgejax.sweep`` (atlases), ``wedgejax.boundary`` and ``wedgejax.continuation`` (boundaries),
+``wedgejax.optimise``, ``wedgejax.exact``, ``wedgejax.simulate``, ``wedgejax.basins``,
+``wedgejax.lyapunov``, ``wedgejax.animate``, and ``wedgejax.figures`` (the only one using matplotlib).
+
 Reproduces and extends Ronsse, Lefevre & Sepulchre, "Sensorless Stabilization of Bounce
 Juggling", IEEE Trans. Robotics 23(1), 2007. Stability is decided in float64: call
 ``jax.config.update("jax_enable_x64", True)`` before using the package (the command line does).
