@@ -99,6 +99,13 @@ class ExactWedge(NamedTuple):
     def step(state: State, params: ExactWedge, edge=0):
         return exact_step(state, params, edge)
 
+    @staticmethod
+    def step_with_reason(state: State, params: ExactWedge, edge=0):
+        out = exact_step_parts(state, params, edge)
+        bad = out.reason != Reason.OK
+        masked = State(*(jnp.where(bad, jnp.nan, v) for v in out.state))
+        return masked, jnp.where(bad, jnp.nan, out.time), out.reason
+
     def conservative(self):
         """Return ``(e == 1, False)``: elastic impacts conserve phase volume; no multiplier is forced to 1."""
         elastic = jnp.asarray(self.e) == 1.0
@@ -420,10 +427,8 @@ def exact_step(state: State, params: ExactWedge, edge=0) -> tuple[State, Array]:
     the flight is inadmissible (:func:`exact_step_reason` says why). Differentiable: the impact time
     carries its implicit derivative.
     """
-    out = exact_step_parts(state, params, edge)
-    bad = out.reason != Reason.OK
-    masked = State(*(jnp.where(bad, jnp.nan, v) for v in out.state))
-    return masked, jnp.where(bad, jnp.nan, out.time)
+    nxt, time, _ = ExactWedge.step_with_reason(state, params, edge)
+    return nxt, time
 
 
 def exact_step_reason(state: State, params: ExactWedge, edge=0) -> Array:

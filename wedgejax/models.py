@@ -118,6 +118,28 @@ def ball_step(state: BallState, params: BouncingBall, edge=0) -> tuple[BallState
     return BallState(jnp.where(bad, jnp.nan, v), jnp.where(bad, jnp.nan, phase)), jnp.where(bad, jnp.nan, time)
 
 
+def step_with_reason(state, params, edge=0):
+    """Return ``(next_state, flight_time, reason)`` of one impact, from one evaluation of the map.
+
+    The state and time are NaN where the flight is inadmissible and ``reason`` (a
+    :class:`~wedgejax.reasons.Reason` code) says why. Another model plugs in with a static method
+    ``step_with_reason(state, params, edge)`` on its parameter pytree.
+    """
+    if hasattr(type(params), "step_with_reason"):
+        return type(params).step_with_reason(state, params, edge)
+    if isinstance(params, BouncingBall):
+        nxt, time = ball_step(state, params, edge)
+        reason = first_reason(
+            (~(jnp.isfinite(state.v) & jnp.isfinite(state.phase)), Reason.NOT_FINITE),
+            (state.v <= 0.0, Reason.NONPOSITIVE_FLIGHT_TIME),
+            (~jnp.isfinite(nxt.v), Reason.NOT_LEAVING),
+        )
+        return nxt, time, reason
+    nxt, time, reason = _step_parts(state, params, edge)
+    nxt, time = _mask(nxt, time, reason)
+    return nxt, time, reason
+
+
 def step_function(params) -> Callable:
     """Return the step function that matches a parameter pytree.
 

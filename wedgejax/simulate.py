@@ -35,10 +35,11 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from .models import BallState, _mask, _step_parts, step_function, step_reason
+from .models import BallState, step_function
+from .models import step_with_reason as models_step_with_reason
 from .newton import wrap_angle
 from .orbits import Orbit, active_coordinates
-from .params import BouncingBall, NormalWedge, RotationalWedge, Sinusoid, State
+from .params import NormalWedge, RotationalWedge, Sinusoid, State
 from .reasons import Reason
 
 TWO_PI = 2.0 * jnp.pi
@@ -83,50 +84,22 @@ def _broadcast(state, params):
     return type(state)(*(jnp.broadcast_to(jnp.asarray(x, dtype), shape) for x in state)), shape
 
 
-def _plugin_reason(params):
-    """Return the ``reason(state, params, edge)`` function of a plug-in model, or None.
-
-    A model declares it as a static method ``reason``; the exact rotational wedge
-    (:mod:`wedgejax.exact`) has it as the module function ``exact_step_reason``.
-    """
-    fn = getattr(type(params), "reason", None)
-    if fn is None and type(params).__name__ == "ExactWedge":
-        from .exact import exact_step_reason as fn
-    return fn
-
-
-def _reason_of_step(state, params, edge, nxt, time, code=None):
-    """Return the Reason code of one step (OK where it is admissible); ``code``: the map's own, if known."""
+def _checked(state, nxt, time, code):
+    """Return the step's Reason code, with a non-finite start or result always a failure."""
     finite = jnp.all(jnp.stack([jnp.isfinite(x) for x in nxt]), axis=0) & jnp.isfinite(time)
-    if code is None:
-        if isinstance(params, (NormalWedge, RotationalWedge)) and isinstance(state, State):
-            code = step_reason(state, params, edge)
-        elif _plugin_reason(params) is not None:  # a plug-in model that explains its failures
-            code = _plugin_reason(params)(state, params, edge)
-        elif isinstance(params, BouncingBall):
-            # ball_step's admissibility: a positive flight 2 v / g, and a ball leaving the table.
-            code = jnp.where(state.v <= 0.0, jnp.int32(Reason.NONPOSITIVE_FLIGHT_TIME), jnp.int32(Reason.NOT_LEAVING))
-            code = jnp.where(finite, jnp.int32(Reason.OK), code)
-        else:  # unknown plug-in: only "non-finite" can be said, below
-            code = jnp.zeros(jnp.shape(time), jnp.int32)
     start_bad = ~jnp.all(jnp.stack([jnp.isfinite(x) for x in state]), axis=0)
     code = jnp.where(start_bad, jnp.int32(Reason.NOT_FINITE), code)
-    # Whatever the detailed test says, a non-finite result is a failure.
     return jnp.where((code == Reason.OK) & ~finite, jnp.int32(Reason.NOT_FINITE), code).astype(jnp.int32)
 
 
 def step_with_reason(state, params, edge):
     """Return ``(next_state, flight_time, reason)`` of one impact (NaN state where inadmissible).
 
-    For the core wedge maps the step and its Reason code come from one evaluation of the flight and
-    the impact (:func:`wedgejax.models._step_parts`); other models run their step and then explain it.
+    :func:`wedgejax.models.step_with_reason` (one evaluation of the flight and the impact, for every
+    model that plugs into the core), with a non-finite start or result always reported as a failure.
     """
-    if isinstance(params, (NormalWedge, RotationalWedge)) and isinstance(state, State):
-        nxt, dt, code = _step_parts(state, params, edge)
-        nxt, dt = _mask(nxt, dt, code)
-        return nxt, dt, _reason_of_step(state, params, edge, nxt, dt, code)
-    nxt, dt = step_function(params)(state, params, edge)
-    return nxt, dt, _reason_of_step(state, params, edge, nxt, dt)
+    nxt, dt, code = models_step_with_reason(state, params, edge)
+    return nxt, dt, _checked(state, nxt, dt, code)
 
 
 def _wrap_phase(state):
