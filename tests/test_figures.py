@@ -230,3 +230,33 @@ def test_matplotlib_is_not_imported_by_the_core_or_the_parser():
             "print('matplotlib' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_simulation_figures_build_and_back_the_papers_claims(tmp_path):
+    """basins and lyapunov build headless; their data agree with the exact Jacobian and the paper."""
+    import numpy as np
+
+    import wedgejax
+
+    assert main(["figures", "--quick", "--out", str(tmp_path), "basins", "lyapunov"]) == 0
+    for name in ("basins", "lyapunov"):
+        assert (tmp_path / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    comparison = json.loads((tmp_path / "basins.json").read_text())["comparison"]
+    # Section VI-B: at the same R* the period-two basin is smaller and narrower in the initial phase.
+    assert comparison["area_ratio_rad"] < 1.0 and comparison["phase_width_ratio_rad"] < 1.0
+    data = json.loads((tmp_path / "lyapunov.json").read_text())
+    e = float(data["e"])
+    checked = 0
+    for panel in data["panels"]:
+        exponent = np.array(panel["exponent"], dtype=float)
+        # The file's prediction (log spectral radius per impact) is given on stable points only.
+        stable = np.isfinite(np.array(panel["predicted_stable"], dtype=float))
+        for i, j in list(zip(*np.nonzero(stable & np.isfinite(exponent))))[:4]:
+            theta, amp = panel["theta_deg"][i], panel["amplitude_deg"][j]
+            a = wedgejax.analyse("rotational", int(panel["n"]), int(panel["m"]), math.radians(theta), e,
+                                 math.radians(amp))
+            assert int(a.stability) == STABLE
+            log_radius = math.log(float(a.spectral_radius))
+            assert exponent[i, j] * int(panel["period"]) == pytest.approx(log_radius, abs=5e-3)
+            checked += 1
+    assert checked >= 4
