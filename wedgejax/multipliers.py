@@ -30,7 +30,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from .models import BallState, iterate, step_function
+from .models import BallState, iterate
 from .orbits import Orbit, active_coordinates
 from .params import BouncingBall, ElasticCompensation, NormalWedge, RotationalWedge, Sinusoid, State
 
@@ -77,7 +77,7 @@ def return_map(orbit: Orbit):
     k = orbit.period
     if isinstance(params, BouncingBall):
         def f(x):
-            s, _ = iterate_ball(BallState.from_vector(x), params, k)
+            s, _ = iterate(BallState.from_vector(x), params, k)
             return s.vector()
         return f
     d = active_coordinates(params)
@@ -89,15 +89,6 @@ def return_map(orbit: Orbit):
         return nxt.vector()[:d]
 
     return f
-
-
-def iterate_ball(state: BallState, params: BouncingBall, k: int):
-    step = step_function(params)
-    times = []
-    for _ in range(k):
-        state, t = step(state, params)
-        times.append(t)
-    return state, jnp.stack(times, -1)
 
 
 def jacobian(orbit: Orbit) -> Array:
@@ -165,7 +156,8 @@ def schur_cohn(poly: Array) -> Array:
         lead, const = p[..., -1], p[..., 0]
         k = const / lead
         refl.append(k)
-        # p_{j-1}(z) = (p(z) - k p*(z)) / z, with p*(z) = z^j p(1/z); then normalise.
+        # p_{j-1}(z) = (p(z) - k p*(z)) / z, with p*(z) = z^j p(1/z); its leading coefficient is
+        # lead (1 - k^2), so for the degrees used here (<= 4) no rescaling is needed.
         q = (p - k[..., None] * p[..., ::-1])[..., 1:]
         p = q
     return jnp.stack(refl, axis=-1)
