@@ -24,3 +24,22 @@ def central_difference_jacobian(f, x, h=1e-6):
 @pytest.fixture
 def fd_jacobian():
     return central_difference_jacobian
+
+
+DEG = np.pi / 180
+
+
+@pytest.fixture(scope="session")
+def rot11():
+    """The (1, 1) orbit inside its stable range at theta = 43 deg, e = 0.5 (A in ~[12.5, 18] deg)."""
+    from compiled_orbits import ROTATIONAL
+
+    return ROTATIONAL(1, 1, 43 * DEG, 0.5, 15 * DEG)
+
+
+@pytest.fixture(scope="session")
+def rot21():
+    """The experiment's period-two orbit (Section VI-B): stable, spectral radius ~0.77."""
+    from compiled_orbits import ROTATIONAL
+
+    return ROTATIONAL(2, 1, 43 * DEG, 0.5, 7.45 * DEG)

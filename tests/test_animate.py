@@ -1,10 +1,10 @@
 """Animations: the frames follow the simulated motion, the shower's pucks are one drive period apart,
 and the GIF written is a valid GIF with the frames asked for."""
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from compiled_orbits import ROTATIONAL
 from PIL import Image
 
 import wedgejax as wj
@@ -13,7 +13,6 @@ from wedgejax.cli import main
 from wedgejax.simulate import positions_at, prepend, simulate
 
 DEG = np.pi / 180
-ROTATIONAL = jax.jit(wj.rotational_orbit, static_argnums=(0, 1))  # shared with the other test modules
 
 
 @pytest.fixture(scope="module")

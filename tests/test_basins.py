@@ -2,12 +2,11 @@
 
 import json
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from compiled_orbits import LINEAR
 
-import wedgejax as wj
 from wedgejax import basins as bs
 from wedgejax.cli import main
 from wedgejax.models import step_reason
@@ -16,21 +15,7 @@ from wedgejax.reasons import Reason
 from wedgejax.simulate import orbit_cycle, simulate
 
 DEG = np.pi / 180
-# Compiled once per process and shared by the test modules (jit caches by the wrapped function): the
-# rho solve of (52) and the Jacobians run many times faster compiled than op by op.
-ROTATIONAL = jax.jit(wj.rotational_orbit, static_argnums=(0, 1))
-LINEAR = jax.jit(wj.linear_orbit, static_argnums=(0, 1))
 IMPACTS = 300
-
-
-@pytest.fixture(scope="module")
-def rot11():
-    return ROTATIONAL(1, 1, 43 * DEG, 0.5, 15 * DEG)
-
-
-@pytest.fixture(scope="module")
-def rot21():
-    return ROTATIONAL(2, 1, 43 * DEG, 0.5, 7.45 * DEG)
 
 
 def _point(states, *index):

@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from compiled_orbits import LINEAR, ROTATIONAL, STABILITY
 
 import wedgejax as wj
 from wedgejax.lyapunov import lyapunov_exponent, lyapunov_map
@@ -14,11 +15,6 @@ from wedgejax.reasons import Reason
 from wedgejax.simulate import perturbation_decay
 
 DEG = np.pi / 180
-# Compiled once per process and shared by the test modules (jit caches by the wrapped function): the
-# rho solve of (52) and the Jacobians run many times faster compiled than op by op.
-ROTATIONAL = jax.jit(wj.rotational_orbit, static_argnums=(0, 1))
-LINEAR = jax.jit(wj.linear_orbit, static_argnums=(0, 1))
-STABILITY = jax.jit(wj.orbit_stability)
 
 
 def ball_orbit(e, amplitude, omega=2 * np.pi, g=9.81):

@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from compiled_orbits import LINEAR, STABILITY
 
 import wedgejax as wj
 from wedgejax import simulate as sm
@@ -17,24 +18,7 @@ from wedgejax.params import ElasticCompensation, State
 from wedgejax.reasons import Reason
 
 DEG = np.pi / 180
-# Compiled once per process and shared by the test modules (jit caches by the wrapped function): the
-# rho solve of (52) and the Jacobians run many times faster compiled than op by op.
-ROTATIONAL = jax.jit(wj.rotational_orbit, static_argnums=(0, 1))
-LINEAR = jax.jit(wj.linear_orbit, static_argnums=(0, 1))
-STABILITY = jax.jit(wj.orbit_stability)
 TWO_PI = 2 * np.pi
-
-
-@pytest.fixture(scope="module")
-def rot21():
-    # The experiment's period-two orbit (Section VI-B); stable, spectral radius ~0.77.
-    return ROTATIONAL(2, 1, 43 * DEG, 0.5, 7.45 * DEG)
-
-
-@pytest.fixture(scope="module")
-def rot11():
-    # Inside the (1, 1) stable range at theta = 43 deg, e = 0.5 (A in ~[12.5, 18] deg).
-    return ROTATIONAL(1, 1, 43 * DEG, 0.5, 15 * DEG)
 
 
 def _loop(start, params, impacts, step):
