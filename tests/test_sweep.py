@@ -134,7 +134,7 @@ def test_save_load_round_trip(atlas, tmp_path):
         np.testing.assert_array_equal(z["stable"], (z["stability"] == Stability.STABLE) & z["exists"])
         assert z["stable"].dtype == bool and z["exists"].shape == atlas.shape
         assert list(z["stability_labels"]) == ["stable", "marginal", "unstable", "none"]
-        meta = json.loads(str(z["metadata"][0]))
+        meta = json.loads(z["metadata"].item())  # a 0-d string (issue 12)
         assert meta["model"] == "rotational" and meta["n"] == 1 and meta["m"] == 1
         assert meta["omega"] == pytest.approx(2 * np.pi) and meta["g"] == pytest.approx(9.81)
         assert meta["units"]["amplitude"] == "rad" and "wedgejax_version" in meta
@@ -233,7 +233,7 @@ def test_bad_arguments_raise_one_clear_error(kwargs, match):
 
 
 def test_memory_plan(monkeypatch, tmp_path):
-    monkeypatch.setattr(sw, "_available_memory", lambda: 2000)  # bytes: 360 points need 11 each at least
+    monkeypatch.setattr(sw.store, "available_memory", lambda: 2000)  # bytes: 360 points need 11 each at least
     with pytest.raises(SweepError, match="even chunked"):
         sweep("rotational", 1, 1, THETA, E, AMPLITUDE, chunk_size=CHUNK, state=False, progress=False,
               out=tmp_path / "a.npz")
@@ -241,11 +241,11 @@ def test_memory_plan(monkeypatch, tmp_path):
     with pytest.raises(SweepError, match="needs"):
         sw.map_grid(lambda x, y: {"s": x + y}, (np.arange(300.0), np.arange(3.0)), progress=False)
     # Results that fit (360 x 11 bytes), but not one chunk's working memory (tens of kB): refused too.
-    monkeypatch.setattr(sw, "_available_memory", lambda: 10_000)
+    monkeypatch.setattr(sw.store, "available_memory", lambda: 10_000)
     with pytest.raises(SweepError, match="smaller chunk size"):
         sweep("rotational", 1, 1, THETA, E, AMPLITUDE, chunk_size=CHUNK, state=False, progress=False)
     monkeypatch.undo()
-    monkeypatch.setattr(sw, "STATE_AUTO_LIMIT", 100)  # above it the fixed points are only kept on request
+    monkeypatch.setattr(sw.family, "STATE_AUTO_LIMIT", 100)  # above it the fixed points are only kept on request
     a = sweep("rotational", 1, 1, THETA, E, AMPLITUDE, chunk_size=CHUNK, progress=False)
     assert a.state is None and a.flight_times is None and a.exists.shape == (12, 3, 10)
 

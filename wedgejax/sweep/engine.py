@@ -1,0 +1,307 @@
+"""The sweep engine: a point function over the outer product of 1-D axes, in compiled chunks.
+
+:func:`map_grid` flattens the grid, cuts it into chunks of a fixed size (the last padded, so
+nothing recompiles) and evaluates ``jax.vmap(point)`` on them:
+
+* memory is bounded by the chunk size, not the grid: only the per-point outputs are kept on the
+  host (``exists``/``reason``/``stability``/``spectral_radius`` take 11 bytes a point, so a
+  10^8-point cube needs 1.1 GB);
+* each chunk is split across all local devices: every device runs the one-device program on
+  its aligned block (dispatched asynchronously), so the atlas is bit-identical to a one-device
+  run; ``parallel="mesh"`` instead runs one SPMD program, ``jax.shard_map`` over a
+  :class:`jax.sharding.Mesh` with ``AxisType.Auto`` (the same classes; XLA fuses a partitioned
+  program differently, which moves the last bit of some floats);
+* under ``jax.distributed`` (several processes or hosts) process ``p`` of ``P`` computes chunks
+  ``p, p + P, p + 2P, ...`` and the shares are gathered with
+  :func:`jax.experimental.multihost_utils.process_allgather`, so every process returns the whole
+  atlas;
+* with a :class:`~wedgejax.sweep.store.ChunkStore` the completed chunks are kept on disk by a
+  writer thread while the next ones compute, and chunks found there are loaded, not recomputed.
+
+The dispatch-ahead loop and the padding are :mod:`wedgejax.batch`'s; this module adds devices,
+processes and the store.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import time
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import batch
+from . import store as _store
+from .progress import Progress
+from .store import ChunkStore, SweepError
+
+# Chunks, and each device's block of a chunk, are multiples of this many points. XLA's CPU code
+# for a batch treats the points of a vector-width group alike but may round differently in a
+# remainder loop; with aligned blocks every point sees the same code whatever the chunk size or
+# device count, and atlases are bit-identical (measured: blocks of 8 points differ, 16 and up agree).
+ALIGN = 64
+
+__all__ = ["ALIGN", "map_grid"]
+
+
+
+
+class _Executable(NamedTuple):
+    launch: Callable  # (coordinate arrays of `size` points, constants) -> handle; returns at once
+    fetch: Callable  # handle -> dict of numpy arrays of `size` points (waits for the devices)
+    size: int
+    compile_seconds: float
+    working_bytes: int  # per device: arguments, outputs and temporaries of one call
+
+
+def _memory(compiled) -> int:
+    try:
+        mem = compiled.memory_analysis()
+        return int(mem.temp_size_in_bytes + mem.argument_size_in_bytes + mem.output_size_in_bytes)
+    except Exception:  # not every backend reports it
+        return 0
+
+
+@functools.lru_cache(maxsize=64)
+def _executable(point: Callable, n_axes: int, n_constants: int, size: int, devices: tuple, dtype,
+                parallel: str = "devices") -> _Executable:
+    """Compile ``vmap(point)`` for calls of ``size`` points split over ``devices`` (cached).
+
+    ``parallel="devices"``: every device runs the one-device program on its block, dispatched
+    asynchronously; the atlas is then bit-identical to a one-device run. ``parallel="mesh"``: one
+    SPMD program, ``jax.shard_map`` over a one-axis :class:`jax.sharding.Mesh` with
+    ``AxisType.Auto`` (``jax.make_mesh`` defaults to Explicit axes, under which vmapped code raises
+    ``ShardingTypeError``). XLA fuses a partitioned program differently, which moves the last bit of
+    a few percent of the floating-point results (measured: 1-2 ulp of the spectral radius, classes
+    unchanged), so it is not the default.
+    """
+    batched = jax.vmap(point, in_axes=(0,) * n_axes + (None,) * n_constants)
+    t0 = time.perf_counter()
+    if parallel == "mesh" and len(devices) > 1:
+        from jax.sharding import AxisType, Mesh, NamedSharding
+        from jax.sharding import PartitionSpec as P
+
+        mesh = Mesh(np.asarray(devices), ("points",), axis_types=(AxisType.Auto,))
+        sharded, replicated = NamedSharding(mesh, P("points")), NamedSharding(mesh, P())
+        fn = jax.jit(jax.shard_map(batched, mesh=mesh, in_specs=(P("points"),) * n_axes + (P(),) * n_constants,
+                                   out_specs=P("points"), check_vma=False))
+        args = [jax.ShapeDtypeStruct((size,), dtype, sharding=sharded)] * n_axes
+        args += [jax.ShapeDtypeStruct((), dtype, sharding=replicated)] * n_constants
+        compiled = fn.lower(*args).compile()
+
+        def launch(coords, constants):
+            return compiled(*[jax.device_put(np.asarray(x, dtype), sharded) for x in coords],
+                            *[jax.device_put(np.asarray(x, dtype), replicated) for x in constants])
+
+        def fetch(handle):
+            return {k: np.asarray(v) for k, v in handle.items()}
+
+        return _Executable(launch, fetch, size, time.perf_counter() - t0, _memory(compiled) // len(devices))
+    if parallel not in ("devices", "mesh"):
+        raise SweepError(f"parallel = {parallel!r}: choose 'devices' or 'mesh'")
+
+    block = size // len(devices)
+    fn = jax.jit(batched)
+
+    def compile_for(device):
+        where = jax.sharding.SingleDeviceSharding(device)
+        args = [jax.ShapeDtypeStruct((block,), dtype, sharding=where)] * n_axes
+        args += [jax.ShapeDtypeStruct((), dtype, sharding=where)] * n_constants
+        return fn.lower(*args).compile()
+
+    if len(devices) == 1:
+        programs = [compile_for(devices[0])]
+    else:  # XLA compiles outside the GIL: one thread per device
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(min(len(devices), os.cpu_count() or 1)) as pool:
+            programs = list(pool.map(compile_for, devices))
+
+    def launch(coords, constants):
+        handles = []
+        for i, (device, program) in enumerate(zip(devices, programs)):
+            part = slice(i * block, (i + 1) * block)
+            handles.append(program(*[jax.device_put(np.asarray(x[part], dtype), device) for x in coords],
+                                   *[jax.device_put(np.asarray(x, dtype), device) for x in constants]))
+        return handles
+
+    def fetch(handles):
+        if len(handles) == 1:
+            return {k: np.asarray(v) for k, v in handles[0].items()}
+        return {k: np.concatenate([np.asarray(h[k]) for h in handles]) for k in handles[0]}
+
+    return _Executable(launch, fetch, size, time.perf_counter() - t0, _memory(programs[0]))
+
+
+def _effective_chunk(chunk_size: int, total: int) -> int:
+    """Return the chunk size used: a multiple of :data:`ALIGN`, no larger than the grid needs."""
+    if int(chunk_size) != chunk_size or int(chunk_size) < 1:
+        raise SweepError(f"chunk size {chunk_size} must be an integer >= 1")
+    return min(batch.round_up(chunk_size, ALIGN), batch.round_up(total, ALIGN))
+
+
+class _Grid:
+    """Flattened outer product of 1-D axes (C order), cut into chunks of ``chunk`` points."""
+
+    def __init__(self, axes, chunk: int):
+        self.axes = [np.asarray(a) for a in axes]
+        self.shape = tuple(a.size for a in self.axes)
+        self.total = int(np.prod(self.shape, dtype=np.int64))
+        self.chunk = int(chunk)
+        self.n_chunks = -(-self.total // self.chunk)
+
+    def bounds(self, c: int) -> tuple[int, int]:
+        start = c * self.chunk
+        return start, min(start + self.chunk, self.total)
+
+    def coordinates(self, c: int, size: int) -> list[np.ndarray]:
+        """Return the coordinates of chunk ``c``, padded with its last point to ``size`` points."""
+        start, stop = self.bounds(c)
+        idx = batch.padded_index(start, stop, size)
+        return [a[i] for a, i in zip(self.axes, np.unravel_index(idx, self.shape))]
+
+
+def _field_specs(point, n_axes, n_constants, dtype) -> dict[str, tuple[tuple, np.dtype]]:
+    """Return name -> (per-point trailing shape, numpy dtype) of the point function's outputs."""
+    args = [jax.ShapeDtypeStruct((), dtype)] * (n_axes + n_constants)
+    out = jax.eval_shape(point, *args)
+    return {k: (tuple(v.shape), np.dtype(v.dtype)) for k, v in out.items()}
+
+
+def _process_split():
+    return jax.process_index(), jax.process_count()
+
+
+def _gather(flat: dict, grid: _Grid, mine: list[int], index: int, count: int) -> dict:
+    """Fill the other processes' chunks of ``flat`` from an all-gather of everyone's share."""
+    from jax.experimental import multihost_utils
+
+    rows = -(-grid.n_chunks // count)
+    packed = {}
+    for k, arr in flat.items():
+        tail = arr.shape[1:]
+        buf = np.zeros((rows, grid.chunk) + tail, arr.dtype)
+        for j, c in enumerate(mine):
+            start, stop = grid.bounds(c)
+            buf[j, : stop - start] = arr[start:stop]
+        # Collectives move plain numbers: booleans as bytes, complex as pairs of reals.
+        if buf.dtype == np.bool_:
+            buf = buf.view(np.uint8)
+        elif np.iscomplexobj(buf):
+            buf = buf.view(buf.real.dtype).reshape(buf.shape + (2,))
+        packed[k] = buf
+    gathered = multihost_utils.process_allgather(packed)
+    for k, arr in flat.items():
+        g = np.asarray(gathered[k])
+        if arr.dtype == np.bool_:
+            g = g.view(np.bool_)
+        elif np.iscomplexobj(arr):
+            g = np.ascontiguousarray(g).view(arr.dtype)[..., 0]
+        for c in range(grid.n_chunks):
+            p, j = c % count, c // count
+            if p == index:
+                continue
+            start, stop = grid.bounds(c)
+            arr[start:stop] = g[p, j, : stop - start]
+    return flat
+
+
+def map_grid(point: Callable, axes, constants=(), *, chunk_size: int = 100_000, devices=None, parallel="devices",
+             progress=None, store: ChunkStore | None = None, memory_check: bool = True, label: str = "sweep"):
+    """Return ``point`` evaluated on the outer product of ``axes``, chunk by chunk.
+
+    ``point(*coordinates, *constants)`` takes scalars and returns a dict of arrays (it is vmapped
+    and compiled once per chunk size: pass the same function object to reuse the compilation);
+    ``axes`` are 1-D arrays; ``constants`` are scalars passed as traced arguments (no recompile
+    per value). Returns ``(results, run)``: results maps each output name to an array of shape
+    ``tuple(len(a) for a in axes) + per-point shape``; ``run`` reports chunks, seconds, devices.
+    Chunks are split across ``devices`` (default: all local devices; ``parallel``: see
+    :func:`_executable`) and, under ``jax.distributed``, across processes; ``store`` keeps
+    completed chunks for resuming.
+    """
+    dtype = jnp.result_type(float)
+    devices = tuple(jax.local_devices() if devices is None else devices)
+    total = int(np.prod([np.size(a) for a in axes], dtype=np.int64))
+    grid = _Grid(axes, _effective_chunk(chunk_size, total))
+    call = batch.round_up(grid.chunk, ALIGN * len(devices))  # each device gets an aligned block
+    n_axes, n_constants = len(axes), len(constants)
+    specs = _field_specs(point, n_axes, n_constants, dtype)
+    per_point = sum(int(np.prod(s, dtype=np.int64)) * d.itemsize for s, d in specs.values())
+    if memory_check:
+        _store.check_memory(grid.total, per_point)
+
+    misses = _executable.cache_info().misses
+    exe = _executable(point, n_axes, n_constants, call, devices, dtype, parallel)
+    compile_seconds = exe.compile_seconds if _executable.cache_info().misses > misses else 0.0  # 0: reused
+    working = exe.working_bytes * (len(devices) if devices[0].platform == "cpu" else 1)  # host devices share RAM
+    if memory_check:
+        _store.check_memory(grid.total, per_point, working=working, chunk=call)
+    flat = {k: np.empty((grid.total,) + s, d) for k, (s, d) in specs.items()}
+    index, count = _process_split()
+    mine = [c for c in range(grid.n_chunks) if c % count == index]
+    t0 = time.perf_counter()
+    bar = Progress(sum(grid.bounds(c)[1] - grid.bounds(c)[0] for c in mine), progress if index == 0 else False,
+                    label=label)
+    done = loaded = computed = computed_points = 0
+
+    def store_chunk(c, data):
+        start, stop = grid.bounds(c)
+        for k in flat:
+            flat[k][start:stop] = data[k][: stop - start]
+
+    todo = []
+    for c in mine:
+        start, stop = grid.bounds(c)
+        data = None
+        if store is not None:
+            fields = {k: ((stop - start,) + s, d) for k, (s, d) in specs.items()}
+            data = store.load(c, fields)
+        if data is None:
+            todo.append(c)
+        else:
+            store_chunk(c, data)
+            loaded += 1
+            done += stop - start
+    if done:
+        bar.resume(done)
+    try:
+        # Chunk c + 1 is dispatched before chunk c is fetched, and the store writes on its own
+        # thread: the devices compute while the host copies and writes.
+        for c, out in batch.pipeline(lambda c: exe.launch(grid.coordinates(c, call), constants), exe.fetch, todo):
+            start, stop = grid.bounds(c)
+            data = {k: v[: stop - start] for k, v in out.items()}
+            store_chunk(c, data)
+            if store is not None:
+                store.save(c, data)
+            computed += 1
+            computed_points += stop - start
+            done += stop - start
+            bar.update(done)
+    finally:
+        bar.close()
+        if store is not None:
+            store.flush()  # what was computed is on disk, even after an interruption
+    seconds = time.perf_counter() - t0
+    if count > 1:
+        flat = _gather(flat, grid, mine, index, count)
+    results = {k: v.reshape(grid.shape + v.shape[1:]) for k, v in flat.items()}
+    run = {
+        "points": grid.total,
+        "chunk_size": grid.chunk,
+        "chunks": grid.n_chunks,
+        "chunks_computed": computed,
+        "chunks_loaded": loaded,
+        "seconds": seconds,
+        "compile_seconds": compile_seconds,
+        "points_per_second": computed_points / seconds if computed_points and seconds > 0 else float("nan"),
+        "devices": [str(d) for d in devices],
+        "process_index": index,
+        "process_count": count,
+    }
+    return results, run
+
+

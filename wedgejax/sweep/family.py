@@ -1,0 +1,337 @@
+"""Family sweeps: every orbit of one family over a dense (theta, e, amplitude) grid.
+
+The paper mapped its stability regions (Figs. 7-11) point by point; here a whole atlas is one
+compiled function, :func:`wedgejax.family.analyse` under ``jax.jit`` + ``jax.vmap``, run by
+:func:`wedgejax.sweep.map_grid` on fixed-size chunks of the flattened grid (where
+:mod:`wedgejax.kernels` has a fused kernel for the orbit, that one). Stability is the
+Schur-Cohn (Jury) test of :mod:`wedgejax.multipliers` on the characteristic polynomial, with
+non-existent orbits masked first: no eigen-solver, so it runs on any device.
+
+With ``out`` the completed chunks are kept in ``out + ".partial/<key>/"`` (``key`` hashes every
+argument that changes a number), so an interrupted sweep resumes where it stopped, and the final
+file is written to a temporary name and renamed: never half-written (:mod:`wedgejax.sweep.store`).
+
+Several hosts: start the same sweep in every process after ``jax.distributed.initialize()``
+(on SLURM or Open MPI it finds the cluster by itself; otherwise give it the coordinator address,
+the number of processes and this process's id), e.g. ``srun -n 4 wedgejax sweep ... --distributed
+--out /shared/atlas.npz``. Each process computes its chunks on its local devices, the shares are
+gathered, and process 0 writes ``out``.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import math
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..family import AMPLITUDE_UNITS, MODELS, analyse
+from ..multipliers import LABELS
+from ..params import STANDARD_GRAVITY
+from ..reasons import Reason
+from .engine import _effective_chunk, map_grid
+from .store import (AXES, FORMAT, FORMAT_VERSION, STATE_COMPONENTS, Atlas, ChunkStore, SweepError, check_memory,
+                    check_output, load_atlas, save_atlas, sweep_metadata)
+
+# Above this many points the fixed points (state, flight times: 40-48 bytes a point) are only
+# kept when asked for; the classes and spectral radii (11 bytes a point) always are.
+STATE_AUTO_LIMIT = 10_000_000
+
+__all__ = ["STATE_AUTO_LIMIT", "amplitude_unit", "model_names", "summary", "sweep", "sweep_key"]
+
+
+def _registry():
+    """Return :mod:`wedgejax.registry` where it exists (it names the families), else None."""
+    try:
+        from .. import registry
+    except ImportError:
+        return None
+    return registry
+
+
+def model_names() -> tuple[str, ...]:
+    """Return the names of the families a sweep accepts (the ``--model`` names)."""
+    registry = _registry()
+    return tuple(registry.names()) if registry is not None else MODELS
+
+
+def amplitude_unit(model: str) -> str:
+    """Return the package's unit of the drive amplitude of ``model``: "rad" or "m"."""
+    registry = _registry()
+    if registry is not None:
+        return registry.get(model).amplitude_unit
+    return AMPLITUDE_UNITS.get(model, "m")
+
+
+# ----------------------------------------------------------------------------------------
+# Validation (concrete values, outside jit).
+# ----------------------------------------------------------------------------------------
+
+
+def _axis(values, name: str) -> np.ndarray:
+    try:
+        arr = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise SweepError(f"{name}: expected a number or a 1-D array of numbers, got {values!r}") from None
+    if arr.ndim > 1:
+        raise SweepError(f"{name}: expected a scalar or a 1-D array, got shape {arr.shape}")
+    arr = arr.reshape(-1)
+    if arr.size == 0:
+        raise SweepError(f"{name}: empty array")
+    if not np.all(np.isfinite(arr)):
+        raise SweepError(f"{name}: every value must be finite")
+    return arr
+
+
+def _check(model, n, m, theta, e, amplitude, omega, g):
+    names = model_names()
+    if model not in names:
+        raise SweepError(f"unknown model {model!r}; choose one of: {', '.join(names)}")
+    from ..params import check_orbit_indices
+
+    try:
+        check_orbit_indices(n, m)
+    except ValueError as err:
+        raise SweepError(str(err)) from None
+    theta, e, amplitude = _axis(theta, "theta"), _axis(e, "e"), _axis(amplitude, "amplitude")
+    if np.any((theta <= 0.0) | (theta >= np.pi / 2)):
+        bad = theta[(theta <= 0.0) | (theta >= np.pi / 2)][0]
+        raise SweepError(f"theta = {bad:g} rad ({np.rad2deg(bad):g} deg) is outside (0, pi/2)")
+    if np.any((e < 0.0) | (e > 1.0)):
+        raise SweepError(f"e = {e[(e < 0.0) | (e > 1.0)][0]:g} is outside [0, 1]")
+    if np.any(amplitude < 0.0):
+        raise SweepError(f"amplitude = {amplitude[amplitude < 0.0][0]:g} must be >= 0")
+    for value, name in ((omega, "omega"), (g, "g")):
+        if not (math.isfinite(float(value)) and float(value) > 0.0):
+            raise SweepError(f"{name} = {value:g} must be a finite number > 0")
+    return int(n), int(m), theta, e, amplitude, float(omega), float(g)
+
+
+
+# ----------------------------------------------------------------------------------------
+# Sweeps of the orbit families.
+# ----------------------------------------------------------------------------------------
+
+
+def _fused_kernel(model: str, n: int, m: int) -> Callable | None:
+    """Return :func:`wedgejax.kernels.point_function` for the orbit where that module covers it, else None."""
+    try:
+        from .. import kernels
+    except ImportError:
+        return None
+    fused = getattr(kernels, "point_function", None)
+    return None if fused is None else fused(model, n, m)
+
+
+@functools.cache
+def _point_function(model: str, n: int, m: int, with_state: bool, with_multipliers: bool) -> Callable:
+    """Return the per-point function of a family sweep (one object per key, so compilations are reused).
+
+    ``point(theta, e, amplitude, omega, g)`` returns ``exists`` (bool), ``reason`` and ``stability``
+    (int8 codes), ``spectral_radius`` and, when asked for, ``state`` (4,), ``flight_times`` (k,) [s],
+    ``multipliers`` (d,). Without state and multipliers the fused kernel of :mod:`wedgejax.kernels`
+    is used where it covers the orbit (same outputs, one fused program).
+    """
+    if not (with_state or with_multipliers):
+        fused = _fused_kernel(model, n, m)
+        if fused is not None:
+            return fused
+
+    def point(theta, e, amplitude, omega, g):
+        a = analyse(model, n, m, theta, e, amplitude, omega, g)
+        out = {
+            "exists": a.exists,
+            "reason": a.reason.astype(jnp.int8),
+            "stability": a.stability.astype(jnp.int8),
+            "spectral_radius": a.spectral_radius,
+        }
+        if with_state:
+            out["state"] = jnp.stack(jnp.broadcast_arrays(*a.state), axis=-1)
+            out["flight_times"] = a.flight_times
+        if with_multipliers:
+            out["multipliers"] = a.multipliers
+        return out
+
+    return point
+
+
+def sweep_key(model, n, m, theta, e, amplitude, omega, g, chunk_size, with_state, with_multipliers) -> str:
+    """Return the hash naming a sweep: every argument that changes a stored number."""
+    from .. import __version__
+
+    h = hashlib.sha256()
+    desc = {"format": FORMAT, "format_version": FORMAT_VERSION, "model": model, "n": int(n), "m": int(m),
+            "omega": float(omega).hex(), "g": float(g).hex(), "chunk_size": int(chunk_size), "state": bool(with_state),
+            "multipliers": bool(with_multipliers), "version": __version__, "precision": str(jnp.result_type(float))}
+    if not (with_state or with_multipliers) and _fused_kernel(model, n, m) is not None:
+        desc["kernel"] = "fused"  # another program: its chunks are not mixed with analyse's
+    h.update(json.dumps(desc, sort_keys=True).encode())
+    for arr in (theta, e, amplitude):
+        a = np.ascontiguousarray(arr, dtype=np.float64)
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0 * np.pi, g: float = STANDARD_GRAVITY,
+          chunk_size: int = 100_000, multipliers: bool = False, state: bool | None = None, progress=None,
+          out: str | os.PathLike | None = None, devices=None, parallel: str = "devices", resume: bool = True) -> Atlas:
+    """Return the :class:`Atlas` of the (n, m) orbits of ``model`` on the grid ``theta x e x amplitude``.
+
+    ``theta`` [rad], ``e`` and ``amplitude`` [rad for rotational/exact, m for linear/square] are each
+    a scalar or a 1-D array; the grid is their outer product in that order and every result has
+    shape ``(N_theta, N_e, N_A)``. ``omega`` [rad/s] and ``g`` [m/s^2] are fixed. Each point is
+    :func:`wedgejax.family.analyse`: the closed-form orbit (37)-(58), the Jacobian of its return map
+    by ``jacfwd``, the Schur-Cohn test and the roots of the characteristic polynomial.
+
+    ``chunk_size`` points are evaluated per compiled call (memory is bounded by it; about 1e5 is
+    fastest on a CPU; period-two orbits of a non-square wedge, whose phase relation (52) is solved
+    by bracketing, use about 8 kB a point of working memory). ``multipliers``: also keep the
+    complex multipliers. ``state``: keep the fixed points and flight times; None keeps them for
+    grids of at most :data:`STATE_AUTO_LIMIT` points. ``progress``: None (a bar on a terminal
+    for sweeps longer than a few seconds), True, False, or a callable ``progress(done, total)``.
+    ``out``: write the atlas there (``.npz``, see :func:`~wedgejax.sweep.save_atlas`) and keep completed chunks in
+    ``out + ".partial/"`` so that an interrupted sweep resumes (``resume=False`` recomputes);
+    an existing file that is not a wedgejax sweep is never overwritten. ``devices``: the local
+    devices to share the chunks (default all); ``parallel="devices"`` runs the one-device program
+    on each device's block (bit-identical to one device), ``"mesh"`` one ``shard_map`` program over
+    a :class:`jax.sharding.Mesh` (the same classes, floats within a few ulp).
+
+    Raises :class:`SweepError` for bad arguments, a grid whose results do not fit in memory, an
+    unwritable or foreign ``out``.
+    """
+    n, m, theta, e, amplitude, omega, g = _check(model, n, m, theta, e, amplitude, omega, g)
+    total = theta.size * e.size * amplitude.size
+    with_state = (total <= STATE_AUTO_LIMIT) if state is None else bool(state)
+    with_multipliers = bool(multipliers)
+    chunk = _effective_chunk(chunk_size, total)  # chunk boundaries are part of the key
+    key = sweep_key(model, n, m, theta, e, amplitude, omega, g, chunk, with_state, with_multipliers)
+    metadata = _metadata(model, n, m, theta, e, amplitude, omega, g, key, with_state, with_multipliers, chunk)
+
+    store = None
+    path = None
+    if out is not None:
+        path = Path(out)
+        check_output(path)
+        if resume and (sweep_metadata(path) or {}).get("key") == key:  # done before: nothing to compute
+            old = load_atlas(path)
+            run = dict(old.run, chunks_computed=0, chunks_loaded=old.run.get("chunks", 0), seconds=0.0,
+                       compile_seconds=0.0, points_per_second=float("nan"), loaded_from=str(path))
+            return old._replace(run=run)
+    _check_memory(total, with_state, with_multipliers, metadata["period"])
+    if path is not None:
+        description = {k: v for k, v in metadata.items() if k != "units"}
+        description.update(theta=theta.tolist(), e=e.tolist(), amplitude=amplitude.tolist())
+        store = ChunkStore(Path(str(path) + ".partial") / key[:20], description, reuse=resume)
+
+    point = _point_function(model, n, m, with_state, with_multipliers)
+    label = f"{model} ({n}, {m})"
+    try:
+        results, run = map_grid(point, (theta, e, amplitude), (omega, g), chunk_size=chunk, devices=devices,
+                                parallel=parallel, progress=progress, store=store, label=label)
+    except SweepError:
+        if store is not None and not store.has_chunks():
+            store.discard()  # refused before any work: leave nothing behind
+        raise
+    atlas = Atlas(theta, e, amplitude, results["exists"], results["reason"], results["stability"],
+                  results["spectral_radius"], results.get("state"), results.get("flight_times"),
+                  results.get("multipliers"), metadata, run)
+    if path is not None:
+        if jax.process_index() == 0:
+            save_atlas(path, atlas)
+            store.discard()
+    return atlas
+
+
+def _metadata(model, n, m, theta, e, amplitude, omega, g, key, with_state, with_multipliers, chunk) -> dict:
+    from .. import __version__
+
+    k = 1 if n == 2 * m - 1 else 2
+    au = amplitude_unit(model)
+    return {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "model": model,
+        "n": n,
+        "m": m,
+        "orbit": f"({n}, {m})",
+        "period": k,
+        "omega": omega,
+        "g": g,
+        "axes": list(AXES),
+        "shape": [int(theta.size), int(e.size), int(amplitude.size)],
+        "units": {"theta": "rad", "theta_deg": "deg", "e": "1", "amplitude": au,
+                  f"amplitude_{'deg' if au == 'rad' else 'm'}": "deg" if au == "rad" else "m",
+                  "omega": "rad/s", "g": "m/s^2", "spectral_radius": "1",
+                  "state": ["m/s (V_r = v_r / cos theta)", "m/s (V_n = |v_n| / sin theta)", "m (R = r / cos theta)",
+                            "rad (omega t at the right-edge impact)"],
+                  "flight_times": "s"},
+        "state_components": list(STATE_COMPONENTS),
+        "stability_labels": list(LABELS),
+        "reason_labels": [r.name.lower() for r in Reason],
+        "state_kept": with_state,
+        "multipliers_kept": with_multipliers,
+        "chunk_size": chunk,
+        "key": key,
+        "precision": str(jnp.result_type(float)),
+        "wedgejax_version": __version__,
+        "jax_version": jax.__version__,
+    }
+
+
+def _check_memory(total: int, with_state: bool, with_multipliers: bool, period: int) -> None:
+    """Refuse, before any work, a grid whose results would not fit in memory (4-D state, d <= 4)."""
+    per_point = 11 + (8 * (4 + period) if with_state else 0) + (64 if with_multipliers else 0)
+    check_memory(total, per_point, hint="" if not (with_state or with_multipliers) else
+                 " (or without the fixed points / multipliers)")
+
+
+def _count(number: int, noun: str) -> str:
+    """Return ``"1 point"``, ``"360 points"``: the number and the noun in the right number."""
+    return f"{number} {noun}{'' if number == 1 else 's'}"
+
+
+def summary(atlas: Atlas, out=None) -> str:
+    """Return a one-paragraph description of a sweep: points, fractions existing and stable, speed.
+
+    The counts are the grid's own points (a chunk larger than the grid is shown with the grid's
+    size, not the padded one).
+    """
+    meta, run = atlas.metadata, atlas.run
+    total = atlas.exists.size
+    exists = float(np.mean(atlas.exists)) if total else 0.0
+    stable = float(np.mean(atlas.stable)) if total else 0.0
+    shape = " x ".join(str(s) for s in atlas.shape)
+    text = (f"Swept {_count(total, 'point')} ({shape} in theta x e x amplitude) of the {meta['model']} "
+            f"{meta['orbit']} orbit: {100 * exists:.3g}% have an orbit, {100 * stable:.3g}% are stable")
+    if exists > 0:
+        text += f" ({100 * stable / exists:.3g}% of those that exist)"
+    text += "."
+    computed, chunks, loaded = run.get("chunks_computed", 0), run.get("chunks", 0), run.get("chunks_loaded", 0)
+    if run.get("loaded_from"):
+        text += f" Loaded, complete, from {run['loaded_from']}; nothing recomputed."
+    elif computed == 0 and loaded:
+        text += f" All {_count(loaded, 'chunk')} were resumed from an earlier run; nothing recomputed."
+    else:
+        who = (f"Process {run['process_index']} of {run['process_count']} computed"
+               if run.get("process_count", 1) > 1 else "Computed")
+        compiled = run.get("compile_seconds", 0.0)
+        chunk = min(int(run.get("chunk_size", 0)), total)  # the padding of a small grid is not shown
+        devices = len(run.get("devices", []))
+        text += (f" {who} {computed} of {_count(chunks, 'chunk')} of {_count(chunk, 'point')} in "
+                 f"{run.get('seconds', float('nan')):.3g} s ({run.get('points_per_second', float('nan')):.3g} "
+                 f"points/s{f', after {compiled:.3g} s of compilation' if compiled else ''}) on "
+                 f"{_count(devices, 'device')}")
+        if loaded:
+            text += f"; {_count(loaded, 'chunk')} {'was' if loaded == 1 else 'were'} resumed from an earlier run"
+        text += "."
+    if out is not None and not run.get("loaded_from"):
+        text += f" Wrote {out}."
+    return text
