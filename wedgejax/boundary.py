@@ -350,30 +350,25 @@ DIFF_CHUNK = 16  # the same for derivative evaluations
 
 
 def _bucket(count: int, minimum: int = 8) -> int:
-    size = minimum
-    while size < count:
-        size *= 2
-    return size
+    """Return the smallest ``minimum * 2**k >= count`` (:func:`wedgejax.batch.bucket`)."""
+    from .batch import bucket
+
+    return bucket(count, minimum)
 
 
 def pad(x: np.ndarray, size: int) -> np.ndarray:
-    """Return ``x`` padded to ``size`` by repeating its first entry (fixed shapes: no recompiles)."""
-    x = np.asarray(x)
-    if x.shape[0] >= size:
-        return x
-    fill = np.repeat(x[:1], size - x.shape[0], axis=0)
-    return np.concatenate([x, fill], axis=0)
+    """Return ``x`` padded to ``size`` by repeating its first entry (:func:`wedgejax.batch.pad`)."""
+    from .batch import pad as pad_rows
+
+    return pad_rows(x, size)
 
 
 def _chunked(kernel, chunk: int, model, n, m, frame, *arrays):
-    count = np.asarray(arrays[0]).shape[0]
-    total = max(chunk, -(-count // chunk) * chunk)
-    padded = [pad(np.asarray(a, dtype=float), total) for a in arrays]
-    parts = [kernel(model, n, m, frame, *(jnp.asarray(a[i : i + chunk]) for a in padded))
-             for i in range(0, total, chunk)]
-    if not isinstance(parts[0], tuple):
-        return np.concatenate([np.asarray(p) for p in parts])[:count]
-    return tuple(np.concatenate([np.asarray(p[j]) for p in parts])[:count] for j in range(len(parts[0])))
+    """Return NumPy ``kernel(model, n, m, frame, *arrays)`` in padded chunks of ``chunk`` points (one compilation)."""
+    from .batch import apply
+
+    arrays = [np.asarray(a, dtype=float) for a in arrays]
+    return apply(lambda *xs: kernel(model, n, m, frame, *xs), arrays, chunk=chunk)
 
 
 def evaluate(model: str, n: int, m: int, frame: Frame, u) -> tuple:
