@@ -22,6 +22,12 @@ MIN_BYTES_PER_POINT = 11
 
 def _count(text: str) -> int:
     """Return the number of values ``text`` (a number or START:STOP:COUNT) will give, before building them."""
+    try:
+        from .cli import grid_count  # the command line's one range parser, where it exists
+    except ImportError:
+        grid_count = None
+    if grid_count is not None:
+        return grid_count(text)
     parts = str(text).split(":")
     if len(parts) == 3:
         try:
@@ -35,16 +41,15 @@ def _count(text: str) -> int:
 
 def _check_size(args) -> None:
     """Refuse a grid whose results alone would not fit in memory, before allocating its axes."""
-    from .sweep import _available_memory
+    from .sweep import SweepError, check_memory
 
     total = 1
     for text in (args.theta, args.e, args.amplitude):
         total *= _count(text)
-    need = total * MIN_BYTES_PER_POINT
-    have = _available_memory()
-    if need > 0.8 * have:
-        raise UserError(f"the grid of {total:.4g} points needs at least {need / 1e9:.3g} GB for its results, more than "
-                        f"the {have / 1e9:.3g} GB of memory available, even chunked; sweep a smaller grid or in parts")
+    try:
+        check_memory(total, MIN_BYTES_PER_POINT)
+    except SweepError as err:
+        raise UserError(str(err)) from None
 
 
 def _initialise_distributed(args) -> None:
@@ -80,6 +85,9 @@ def _run_sweep(args) -> int:
     amplitude = parse_grid(args.amplitude, "amplitude")
     check_model_arguments(args.model, args.n, args.m, theta_deg, e, amplitude, args.omega, args.g)
     _initialise_distributed(args)
+    if args.quiet and not args.out:
+        raise UserError("--quiet without --out would compute the atlas and show and keep nothing; give --out "
+                        "FILE.npz")
     import jax
 
     try:
@@ -97,6 +105,8 @@ def _run_sweep(args) -> int:
         raise
     if not args.quiet and jax.process_index() == 0:
         print(summary(atlas, args.out))
+        if not args.out:
+            print("Nothing was written: give --out FILE.npz to keep the atlas.")
     return 0
 
 
@@ -109,7 +119,8 @@ def register(subparsers) -> None:
     )
     add_model_arguments(p, grids=True)
     p.add_argument("--out", help="write the atlas here (.npz); completed chunks are kept in OUT.partial/ so that an "
-                   "interrupted sweep resumes when the same command is run again")
+                   "interrupted sweep resumes when the same command is run again. Without it only the summary is "
+                   "printed and nothing is written")
     p.add_argument("--chunk-size", type=int, default=100_000, help="points per compiled call (bounds the working "
                    "memory; default 100000)")
     p.add_argument("--multipliers", action="store_true", help="also store the complex multipliers")

@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..family import AMPLITUDE_UNITS, MODELS, analyse
+from ..family import MODELS, analyse
 from ..multipliers import LABELS
 from ..params import STANDARD_GRAVITY
 from ..reasons import Reason
@@ -67,7 +67,7 @@ def amplitude_unit(model: str) -> str:
     registry = _registry()
     if registry is not None:
         return registry.get(model).amplitude_unit
-    return AMPLITUDE_UNITS.get(model, "m")
+    return "rad" if model in ("rotational", "exact") else "m"  # the built-in families, before the registry
 
 
 # ----------------------------------------------------------------------------------------
