@@ -327,3 +327,42 @@ def test_cli_refuses_to_overwrite_a_foreign_file(tmp_path, capsys):
     assert "not a wedgejax sweep" in capsys.readouterr().err
     assert out.read_text() == "not an atlas"
 
+
+
+def test_cli_without_out_says_nothing_was_written(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["sweep", "--theta", "30", "--e", "0.5", "--amplitude", "10"]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith("Swept 1 point (") and "Nothing was written" in text and "--out" in text
+    assert os.listdir(tmp_path) == []
+    assert main(["sweep", "--theta", "30", "--e", "0.5", "--amplitude", "10", "--quiet"]) == 2
+    assert "--quiet without --out" in capsys.readouterr().err
+
+
+def test_cli_partial_path_taken_by_a_file_is_one_error(tmp_path, capsys):
+    out = tmp_path / "atlas.npz"
+    (tmp_path / "atlas.npz.partial").write_text("x")
+    assert main(["sweep", "--theta", "30", "--e", "0.5", "--amplitude", "10", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "atlas.npz.partial is a file" in err[0], err
+
+
+def test_point_function_falls_back_to_analyse_without_the_fused_kernel(monkeypatch, plain):
+    """Without wedgejax.kernels the plain path is used; with it (where it covers the orbit) the same classes."""
+    import sys
+
+    import wedgejax
+
+    sw._point_function.cache_clear()
+    monkeypatch.setitem(sys.modules, "wedgejax.kernels", None)  # as if kernels.py did not exist
+    monkeypatch.delattr(wedgejax, "kernels", raising=False)
+    assert sw.family._fused_kernel("rotational", 1, 1) is None
+    without = sweep("rotational", 1, 1, THETA, E, AMPLITUDE, chunk_size=CHUNK, state=False, progress=False)
+    monkeypatch.undo()
+    sw._point_function.cache_clear()
+    fused = sweep("rotational", 1, 1, THETA, E, AMPLITUDE, chunk_size=CHUNK, state=False, progress=False)
+    for a in (without, fused):  # both against the sweep that keeps the state (always the plain path)
+        for name in ("exists", "reason", "stability"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(plain, name), err_msg=name)
+        np.testing.assert_allclose(a.spectral_radius, plain.spectral_radius, rtol=1e-12)
+    assert without.metadata["key"] != fused.metadata["key"] or sw.family._fused_kernel("rotational", 1, 1) is None
