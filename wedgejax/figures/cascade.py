@@ -1,0 +1,61 @@
+"""The period-doubling cascade of Holmes' bouncing ball, followed by continuation and flip switching.
+
+Branches of periods 1, 2, 4, ... (:func:`wedgejax.branch.follow_flips` on
+:func:`wedgejax.branch.ball_problem`, e = 0.5) in ``Gamma = A omega^2 / g``, every point of each orbit
+drawn (the impact velocity), solid where stable, dashed where unstable; flips labelled, and the ratios
+of successive flip intervals printed beside Feigenbaum's delta.
+"""
+
+from __future__ import annotations
+
+import pathlib
+
+import numpy as np
+
+from . import _common
+
+TITLE = "Period-doubling cascade of the bouncing ball by continuation and flip switching"
+E = 0.5
+
+
+def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
+    """Draw the cascade and save its flips and ratios (JSON) beside it."""
+    _common.ensure_x64()
+    plt = _common.pyplot()
+    from wedgejax import branch as B
+
+    levels = 6 if quick else 8
+    scale = _common.TWO_PI**2 / _common.G  # Gamma per metre of amplitude
+    cas = B.follow_flips(B.ball_problem(E, 1.2), levels, B.ContinuationPar(ds=0.005, ds_max=0.01, max_steps=600))
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(12.0, 4.8), gridspec_kw={"width_ratios": [3, 1]})
+    colours = plt.cm.viridis(np.linspace(0, 0.9, len(cas.branches)))
+    data = {"figure": "cascade", "e": E, "gamma": "Gamma = A omega^2 / g", "branches": []}
+    for br, colour in zip(cas.branches, colours):
+        k = br.problem.period
+        v = np.array([B.orbit_points(br.problem, x, p)[:, 0] for x, p in zip(br.points.x, br.points.p)])
+        gamma = br.points.p * scale
+        for j in range(k):
+            for mask, ls in ((br.points.stable, "-"), (~br.points.stable, "--")):
+                y = np.where(mask, v[:, j], np.nan)
+                ax.plot(gamma, y, ls, color=colour, lw=1.0, label=f"period {k}" if (j == 0 and ls == "-") else None)
+        for sp in br.specials("flip"):
+            ax.plot(sp.p * scale, sp.x[0], "o", color="r", ms=3)
+        data["branches"].append({"period": k, "gamma": gamma, "v_first": v[:, 0], "stable": br.points.stable,
+                                 "stop": br.stop})
+    for i, f in enumerate(cas.flips[:4]):
+        ax.annotate(f"PD {2**i}->{2**(i + 1)}", (f * scale, cas.branches[i].specials("flip")[0].x[0]),
+                    textcoords="offset points", xytext=(4, 6), fontsize=7)
+    ax.set_xlabel("Gamma = A omega^2 / g  [-]")
+    ax.set_ylabel("impact velocity v [m/s] (every point of the orbit)")
+    ax.set_title(f"Holmes' ball, e = {E:g}: branches (solid stable, dashed unstable), flips (dots)")
+    ax.legend(fontsize=7)
+    g_flips = cas.flips * scale
+    lines = [f"flip {2**i:>3d}: Gamma = {g:.12f}" for i, g in enumerate(g_flips)]
+    lines += [""] + [f"ratio {i + 1}: {r:.6f}" for i, r in enumerate(cas.ratios)]
+    lines += ["", f"Feigenbaum delta = {B.FEIGENBAUM_DELTA:.6f}"]
+    bx.axis("off")
+    bx.text(0.0, 1.0, "\n".join(lines), va="top", family="monospace", fontsize=8, transform=bx.transAxes)
+    fig.tight_layout()
+    data.update(flips_gamma=g_flips, ratios=cas.ratios, feigenbaum_delta=B.FEIGENBAUM_DELTA,
+                period_one_flip_closed_form=float(np.sqrt((np.pi * (1 - E) / (1 + E)) ** 2 + 1)))
+    return [_common.save_figure(fig, out_dir, "cascade", fmt), _common.save_json(data, out_dir, "cascade.json", 12)]
