@@ -14,8 +14,13 @@
   located by Newton on its own margin (:func:`wedgejax.boundary.locate`), differentiated
   implicitly: ``dA*/de = -(dF/de) / (dF/dA)``.
 
-Both run their optimiser loop in Python around one jitted step (the optax idiom); points where
-the orbit does not exist give NaN losses, and ``optax.apply_if_finite`` skips those updates.
+Both run their optimiser loop in Python around one jitted step (the optax idiom), with optax's
+learning-rate schedules (cosine decay for the design, exponential decay for the calibration)
+scaled down after a rejected step. Points where the orbit does not exist give NaN losses and NaN
+gradients: ``optax.apply_if_finite`` skips those updates (the Adam moments are kept), and the loop
+undoes the step. Where the loss is finite, a non-finite component of its gradient (the derivative
+of a multiplier's modulus is infinite where two multipliers collide) is set to zero, so the other
+components still descend.
 """
 
 from __future__ import annotations
@@ -72,12 +77,15 @@ class DesignResult(NamedTuple):
 
 
 # One optimiser object for every call (its learning rate is injected), so that the jitted steps
-# below, which take it as a static argument, compile once.
-ADAM = optax.inject_hyperparams(optax.adam)(learning_rate=0.05)
+# below, which take it as a static argument, compile once. A rejected step restores the state, so
+# non-finite updates never follow each other: the limit of apply_if_finite is never reached.
+MAX_NONFINITE = 1_000_000
+ADAM = optax.apply_if_finite(optax.inject_hyperparams(optax.adam)(learning_rate=0.05), MAX_NONFINITE)
 # For the one-dimensional calibration a short memory of the squared gradient (b2 = 0.9): the
 # gradient shrinks by orders of magnitude on the way to the optimum, and with the default 0.999
 # the steps shrink with it long before the optimum is reached.
-CALIBRATION_ADAM = optax.inject_hyperparams(optax.adam)(learning_rate=0.05, b2=0.9)
+CALIBRATION_ADAM = optax.apply_if_finite(optax.inject_hyperparams(optax.adam)(learning_rate=0.05, b2=0.9),
+                                         MAX_NONFINITE)
 
 
 def _scalar(x):
@@ -87,7 +95,14 @@ def _scalar(x):
 
 
 def _with_rate(state, rate):
-    return state._replace(hyperparams={**state.hyperparams, "learning_rate": rate})
+    """Return the state of :data:`ADAM` (or :data:`CALIBRATION_ADAM`) with its learning rate set to ``rate``."""
+    inner = state.inner_state
+    return state._replace(inner_state=inner._replace(hyperparams={**inner.hyperparams, "learning_rate": rate}))
+
+
+def _where_defined(grad, value):
+    """Return ``grad`` with its non-finite components zeroed where ``value`` is finite (NaN kept where it is not)."""
+    return jnp.where(jnp.isfinite(grad) | ~jnp.isfinite(value), grad, 0.0)
 
 
 def amplitude_floor(model: str, n: int, m: int, theta, e, omega, g):
@@ -125,8 +140,7 @@ def _design_step(model, n, m, z, state, rate, p, lo, hi, e, omega, g):
         return surrogate, (surrogate, rho)
 
     grad, (value, rho) = jax.jacfwd(f, has_aux=True)(z)
-    grad = jnp.where(jnp.isfinite(grad), grad, 0.0)
-    updates, state = ADAM.update(grad, _with_rate(state, rate), z)
+    updates, state = ADAM.update(_where_defined(grad, value), _with_rate(state, rate), z)
     return optax.apply_updates(z, updates), state, rho, value
 
 
@@ -147,15 +161,18 @@ def design(model: str, n: int, m: int, *, e: float, theta_range, amplitude_range
     (:func:`spectral_surrogate`), ``steps`` steps per value of ``p`` in ``p_schedule`` with a
     cosine-decaying learning rate. A step that goes uphill or where the orbit does not exist is
     undone and the learning rate halved, so the surrogate decreases monotonically. The best iterate
-    by the true spectral radius is returned. Ranges in package units (radians). Raises ValueError
+    by the true spectral radius is returned. Ranges in package units (radians); a ``theta_range``
+    with ``lo == hi`` holds the angle there and optimises the amplitude alone. Raises ValueError
     if the orbit exists nowhere on the coarse grid.
     """
     lo = np.array([theta_range[0], amplitude_range[0]], dtype=float)
     hi = np.array([theta_range[1], amplitude_range[1]], dtype=float)
-    if not np.all(hi > lo):
-        raise ValueError("theta_range and amplitude_range must be (lo, hi) with lo < hi")
+    if not (hi[0] >= lo[0] and hi[1] > lo[1]):
+        raise ValueError("theta_range must be (lo, hi) with lo <= hi and amplitude_range (lo, hi) with lo < hi")
     args = (jnp.asarray(lo), jnp.asarray(hi), _scalar(e), _scalar(omega), _scalar(g))
     nx, ny = coarse
+    if hi[0] == lo[0]:
+        nx = 1  # theta held: only the amplitude is optimised
     # theta uniform in its range; the amplitude's sigmoid from 1e-6 (just above the limit) to 1 - 1e-6.
     zz = np.stack(np.meshgrid(np.linspace(-8.0, 8.0, nx), np.linspace(-14.0, 8.0, ny), indexing="ij"), -1)
     zz = zz.reshape(-1, 2)
@@ -171,11 +188,12 @@ def design(model: str, n: int, m: int, *, e: float, theta_range, amplitude_range
     start = (float(theta0[i0]), float(amp0[i0]), float(rho0[i0]))
     best = (start[2], zz[i0])
     history = []
+    rates = np.asarray(optax.cosine_decay_schedule(learning_rate, steps)(np.arange(steps)))
     for p in p_schedule:
         z = jnp.asarray(best[1])  # each stage starts from the best point so far
         state, scale, good = ADAM.init(z), 1.0, None
         for i in range(steps):
-            rate = scale * learning_rate * 0.5 * (1.0 + np.cos(np.pi * i / steps))
+            rate = scale * rates[i]
             z_next, state_next, r, value = _design_step(model, n, m, z, state, _scalar(rate),
                                                         _scalar(p), *args)
             r, value = float(r), float(value)
@@ -275,7 +293,7 @@ def _calibration_step(model, n, m, z, state, rate, guesses, kinds, weights, thet
         return jnp.sum(weights * r**2) / jnp.sum(weights), a
 
     (value, a), (dvalue, _) = jax.jvp(loss, (z,), (jnp.ones_like(z),))
-    updates, state = CALIBRATION_ADAM.update(jnp.where(jnp.isfinite(dvalue), dvalue, 0.0), _with_rate(state, rate), z)
+    updates, state = CALIBRATION_ADAM.update(_where_defined(dvalue, value), _with_rate(state, rate), z)
     return optax.apply_updates(z, updates), state, value, a
 
 
@@ -286,8 +304,9 @@ def _descend(model, n, m, z, guesses, kinds, weights, thetas, observed, omega, g
     args = (jnp.asarray(kinds, dtype=jnp.int32), jnp.asarray(weights), thetas, observed, _scalar(omega),
             _scalar(g))
     use = np.asarray(weights) > 0
+    rates = np.asarray(optax.exponential_decay(learning_rate, steps, 1e-3)(np.arange(steps)))  # to 1e-3 of the start
     for i in range(steps):
-        rate = scale * learning_rate * 1e-3 ** (i / steps)  # exponential decay to 1e-3 of the start
+        rate = scale * rates[i]
         z_next, state_next, value_i, a_i = _calibration_step(model, n, m, z, state, _scalar(rate),
                                                              jnp.asarray(guesses), *args)
         a_i = np.asarray(a_i)

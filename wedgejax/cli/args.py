@@ -1,97 +1,296 @@
-"""Command-line front end: ``wedgejax VERB ...``.
+"""The command line's vocabulary, shared by every verb.
 
-Each verb lives in its own module exposing ``register(subparsers)``; this module holds what they
-share: float64, the model arguments (degrees on the command line, radians inside), the
-``START:STOP:COUNT`` grid syntax, and one-line errors instead of tracebacks.
+* numbers and ranges: ``START:STOP:COUNT`` grids (inclusive), ``LO:HI`` intervals and single numbers,
+  all parsed by :func:`parse_range`;
+* the model arguments ``--model --n --m --theta --e --amplitude --omega --g`` with their units
+  (degrees for angles on the command line, radians inside), and their validation;
+* the conversions between command-line and package units, through :func:`family` (the one place
+  that knows the model names);
+* JSON helpers and the atomic writing of output files.
+
+Nothing here imports JAX (``wedgejax --help`` stays fast); NumPy is imported where a grid is built.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
-import json
+import contextlib
 import math
-import sys
-
-import numpy as np
-
-# Modules that register verbs, in the order --help lists them.
-VERB_MODULES = (
-    "wedgejax.cli",  # orbit
-    "wedgejax.cli_sweep",  # sweep
-    "wedgejax.cli_boundary",  # boundary, trace, design, calibrate
-    "wedgejax.cli_simulate",  # simulate, basins, animate
-    "wedgejax.figures.cli",  # figures
-)
-
-MODEL_HELP = (
-    "rotational: small-amplitude rotational wedge (Section V, amplitude in degrees); "
-    "linear: edges vibrating along their normals (Section IV, amplitude in metres); "
-    "square: the cartoon square wedge of Fig. 5 (linear at theta = 45 deg); "
-    "exact: the rotational wedge without the small-angle assumption (amplitude in degrees)"
-)
+import os
+import pathlib
+import tempfile
+from typing import NamedTuple
 
 
 class UserError(Exception):
     """Bad input from the user: printed as one line, exit status 2."""
 
 
-def enable_x64() -> None:
-    """Switch JAX to float64 (the command line always decides stability in double precision)."""
-    import jax
+class Default(str):
+    """An argparse default that the user did not type (``given(args.theta)`` is False for it).
 
-    jax.config.update("jax_enable_x64", True)
+    A ``str`` like the values typed on the command line, so every parser treats both alike.
+    """
 
 
-def parse_grid(text: str, name: str) -> np.ndarray:
-    """Parse ``START:STOP:COUNT`` (inclusive linspace) or a single number into a 1-D array."""
-    parts = str(text).split(":")
+def given(value) -> bool:
+    """Return whether an option's value was typed by the user (not its :class:`Default`, not None)."""
+    return value is not None and not isinstance(value, Default)
+
+
+MODEL_HELP = (
+    "rotational: small-amplitude rotational wedge (Section V, amplitude in degrees); "
+    "linear: edges vibrating along their normals (Section IV, amplitude in metres); "
+    "square: the cartoon square wedge of Fig. 5 (linear at theta = 45 deg, --theta refused); "
+    "exact: the rotational wedge without the small-angle assumption (amplitude in degrees)"
+)
+PARAMS = ("amplitude", "theta", "e")
+DEFAULTS = {"theta": "30", "e": "0.5", "amplitude": "10"}
+MAX_COUNT = 10_000_000  # values per axis of one grid: 80 MB of float64
+
+# State units of the scaled post-impact state (V_r, |V_n|, R, phase), Section II.
+STATE_UNITS = {"vr": "m/s (v_r / cos theta)", "vn": "m/s (v_n / sin theta)", "r": "m (r / cos theta)",
+               "phase": "rad (omega t at the right-edge impact)"}
+
+
+# ----------------------------------------------------------------------------------------
+# Models: the one function that knows their names.
+# ----------------------------------------------------------------------------------------
+
+
+class _Family(NamedTuple):
+    """What the command line needs of a model family (the fields of ``wedgejax.registry.Family``)."""
+
+    name: str
+    cli_amplitude_unit: str  # "deg" or "m"
+    uses_theta: bool
+
+    @property
+    def amplitude_key(self) -> str:
+        return f"amplitude_{self.cli_amplitude_unit}"
+
+    def to_internal(self, value):
+        import numpy as np
+
+        return np.deg2rad(value) if self.cli_amplitude_unit == "deg" else np.asarray(value, dtype=float)
+
+    def from_internal(self, value):
+        import numpy as np
+
+        return np.rad2deg(value) if self.cli_amplitude_unit == "deg" else np.asarray(value, dtype=float)
+
+
+_FAMILIES = {
+    "rotational": _Family("rotational", "deg", True),
+    "linear": _Family("linear", "m", True),
+    "square": _Family("square", "m", False),
+    "exact": _Family("exact", "deg", True),
+}
+
+
+def family(model: str):
+    """Return the model family named ``model`` (its amplitude unit, whether it uses theta, conversions).
+
+    :class:`UserError` naming the valid models for an unknown name. Every test of a model's name in
+    the command line goes through here.
+    """
+    families = _FAMILIES
+    if model not in families:
+        raise UserError(f"unknown model {model!r}; choose one of: {', '.join(families)}")
+    return families[model]
+
+
+def amplitude_unit(model: str) -> str:
+    """Return the command-line unit of the amplitude of ``model``: ``"deg"`` or ``"m"``."""
+    return family(model).cli_amplitude_unit
+
+
+def amplitude_to_internal(model: str, amplitude):
+    """Convert a command-line amplitude (degrees for angle models) to the package's units."""
+    return family(model).to_internal(amplitude)
+
+
+def param_unit(model: str, param: str) -> str:
+    """Return the command-line unit of ``param`` (``theta``, ``e`` or ``amplitude``); ``""`` for e."""
+    return {"theta": "deg", "e": "", "amplitude": amplitude_unit(model)}[param]
+
+
+def param_key(model: str, param: str) -> str:
+    """Return the JSON key of ``param``: ``theta_deg``, ``e``, ``amplitude_deg`` or ``amplitude_m``."""
+    unit = param_unit(model, param)
+    return f"{param}_{unit}" if unit else param
+
+
+def to_internal(model: str, param: str, value):
+    """Convert ``param`` from command-line to package units (radians for angles)."""
+    import numpy as np
+
+    if param == "theta":
+        return np.deg2rad(value)
+    if param == "amplitude":
+        return amplitude_to_internal(model, value)
+    return np.asarray(value, dtype=float)
+
+
+def to_cli(model: str, param: str, value):
+    """Inverse of :func:`to_internal`."""
+    import numpy as np
+
+    if param == "theta":
+        return np.rad2deg(value)
+    if param == "amplitude":
+        return family(model).from_internal(value)
+    return np.asarray(value, dtype=float)
+
+
+# ----------------------------------------------------------------------------------------
+# Numbers and ranges.
+# ----------------------------------------------------------------------------------------
+
+
+class Range(NamedTuple):
+    """A parsed ``X``, ``LO:HI`` or ``START:STOP:COUNT`` (``count`` 1 for ``X``, None for ``LO:HI``)."""
+
+    start: float
+    stop: float
+    count: int | None
+
+
+def _float(part: str, text: str, name: str, expected: str) -> float:
     try:
-        if len(parts) == 1:
-            return np.array([float(parts[0])])
-        if len(parts) == 3:
-            start, stop, count = float(parts[0]), float(parts[1]), parts[2]
-            if int(float(count)) != float(count):
-                raise UserError(f"--{name} {text}: COUNT must be an integer")
-            count = int(float(count))
-            if count < 1:
-                raise UserError(f"--{name} {text}: COUNT = {count} must be >= 1")
-            if count > 1 and start == stop:
-                raise UserError(f"--{name} {text}: empty range (START = STOP with COUNT > 1)")
-            return np.linspace(start, stop, count)
+        value = float(part)
     except ValueError:
-        pass
-    raise UserError(f"--{name} {text!r}: expected a number or START:STOP:COUNT")
+        raise UserError(f"--{name} {text!r}: expected {expected} ({part!r} is not a number)") from None
+    if not math.isfinite(value):
+        raise UserError(f"--{name} {text}: {part} is not a finite number")
+    return value
 
 
-def add_model_arguments(parser: argparse.ArgumentParser, *, grids: bool = False, amplitude: bool = True) -> None:
-    """Add ``--model --n --m --theta --e --amplitude --omega --g`` with their units."""
+def parse_range(text, name: str, forms=("number", "interval", "grid")) -> Range:
+    """Parse ``X``, ``LO:HI`` or ``START:STOP:COUNT`` (the ``forms`` allowed) with finite numbers.
+
+    The one range parser of the command line; :class:`UserError` naming the option and the value.
+    """
+    text = str(text).strip()
+    parts = text.split(":")
+    expected = {"number": "a number", "interval": "LO:HI", "grid": "START:STOP:COUNT"}
+    form = {1: "number", 2: "interval", 3: "grid"}.get(len(parts))
+    wanted = " or ".join(expected[f] for f in forms)
+    if form not in forms:
+        raise UserError(f"--{name} {text!r}: expected {wanted}")
+    values = [_float(p, text, name, wanted) for p in parts[:2]]
+    if form == "number":
+        return Range(values[0], values[0], 1)
+    if form == "interval":
+        if not values[0] < values[1]:
+            raise UserError(f"--{name} {text}: need finite LO < HI")
+        return Range(values[0], values[1], None)
+    count = _float(parts[2], text, name, wanted)
+    if int(count) != count:
+        raise UserError(f"--{name} {text}: COUNT must be an integer")
+    if count < 1:
+        raise UserError(f"--{name} {text}: COUNT = {count:g} must be >= 1")
+    if count > MAX_COUNT:
+        raise UserError(f"--{name} {text}: COUNT = {count:g} is more than {MAX_COUNT} values on one axis")
+    if count > 1 and values[0] == values[1]:
+        raise UserError(f"--{name} {text}: empty range (START = STOP with COUNT > 1)")
+    return Range(values[0], values[1], int(count))
+
+
+def parse_grid(text, name: str):
+    """Return ``START:STOP:COUNT`` (inclusive linspace) or a single number as a 1-D NumPy array."""
+    import numpy as np
+
+    r = parse_range(text, name, ("number", "grid"))
+    return np.linspace(r.start, r.stop, r.count)
+
+
+def grid_count(text) -> int:
+    """Return how many values :func:`parse_grid` gives for ``text`` (1 where it would refuse it), cheaply."""
+    try:
+        return parse_range(text, "grid", ("number", "grid")).count
+    except UserError:
+        return 1
+
+
+def parse_interval(text, name: str) -> tuple[float, float]:
+    """Return ``LO:HI`` as ``(lo, hi)``, finite with ``lo < hi``."""
+    r = parse_range(text, name, ("interval",))
+    return r.start, r.stop
+
+
+def parse_number(text, name: str) -> float:
+    """Return one finite number given on the command line."""
+    return parse_range(text, name, ("number",)).start
+
+
+def positive_int(name: str, value: int, minimum: int = 1, maximum: int | None = None) -> int:
+    """Return ``value`` if ``minimum <= value (<= maximum)``, else :class:`UserError` naming it."""
+    if value < minimum or (maximum is not None and value > maximum):
+        bound = f"between {minimum} and {maximum}" if maximum is not None else f">= {minimum}"
+        raise UserError(f"--{name} {value} must be {bound}")
+    return value
+
+
+def finite_positive(name: str, value: float) -> float:
+    """Return ``value`` if it is a finite number > 0, else :class:`UserError` naming it."""
+    if not (math.isfinite(value) and value > 0):
+        raise UserError(f"--{name} {value:g} must be a finite number > 0")
+    return value
+
+
+# ----------------------------------------------------------------------------------------
+# The model arguments.
+# ----------------------------------------------------------------------------------------
+
+
+def add_model_arguments(parser: argparse.ArgumentParser, *, grids: bool = False, theta: bool = True,
+                        e: bool = True, amplitude: bool = True) -> None:
+    """Add ``--model --n --m [--theta] [--e] [--amplitude] --omega --g`` with their units and defaults.
+
+    ``--theta``, ``--e``, ``--amplitude`` take ``START:STOP:COUNT`` or a number with ``grids``, else
+    a number; their defaults are :class:`Default` strings, so ``given(args.theta)`` tells whether
+    the user typed one (the square model refuses a typed ``--theta``).
+    """
     value = "START:STOP:COUNT or a number" if grids else "a number"
-    parser.add_argument("--model", default="rotational", help=MODEL_HELP)
+    parser.add_argument("--model", default=Default("rotational"), help=MODEL_HELP)
     parser.add_argument("--n", type=int, default=1,
                         help="frequency-locking index n >= 1: n drive periods per period (37)")
     parser.add_argument("--m", type=int, default=1,
                         help="index 1 <= m <= n: right-to-left flight of (2m - 1) half periods (38)")
-    parser.add_argument("--theta", default="30", help=f"edge angle from the vertical, degrees in (0, 90) ({value})")
-    parser.add_argument("--e", default="0.5", help=f"coefficient of restitution in [0, 1] ({value})")
+    if theta:
+        parser.add_argument("--theta", default=Default(DEFAULTS["theta"]),
+                            help=f"edge angle from the vertical, deg in (0, 90) ({value}); not for --model square "
+                            "(45 deg)")
+    if e:
+        parser.add_argument("--e", default=Default(DEFAULTS["e"]),
+                            help=f"coefficient of restitution in [0, 1] ({value})")
     if amplitude:
-        parser.add_argument(
-            "--amplitude", default="10",
-            help=f"drive amplitude: degrees for rotational, metres for linear/square ({value})",
-        )
+        parser.add_argument("--amplitude", default=Default(DEFAULTS["amplitude"]),
+                            help=f"drive amplitude: deg for rotational and exact, m for linear and square ({value})")
     parser.add_argument("--omega", type=float, default=2.0 * math.pi,
-                        help="drive frequency omega, rad/s (default 2 pi)")
-    parser.add_argument("--g", type=float, default=9.81, help="gravity, m/s^2 (default 9.81)")
+                        help="drive frequency omega, rad/s (default: 2 pi)")
+    parser.add_argument("--g", type=float, default=9.81, help="gravity, m/s^2")
+
+
+def refuse_unused(args) -> None:
+    """Raise :class:`UserError` for a typed option the chosen model ignores (``--theta`` of ``square``).
+
+    Run by :func:`wedgejax.cli.main` on every verb's arguments after parsing.
+    """
+    model = getattr(args, "model", None)
+    if model is None:
+        return
+    fam = family(model)
+    if not fam.uses_theta and given(getattr(args, "theta", None)):
+        raise UserError(f"--theta {args.theta}: the {model} model has a fixed angle (45 deg); leave --theta out")
 
 
 def check_model_arguments(model: str, n: int, m: int, theta_deg, e, amplitude=None, omega=None, g=None) -> None:
     """Validate the shared arguments; raise :class:`UserError` naming the first bad value."""
-    from .family import MODELS
-    from .params import check_amplitude, check_orbit_indices, check_positive, check_restitution, check_theta_deg
+    from ..params import check_amplitude, check_orbit_indices, check_positive, check_restitution, check_theta_deg
 
-    known = MODELS
-    if model not in known:
-        raise UserError(f"unknown model {model!r}; choose one of: {', '.join(known)}")
+    family(model)
     try:
         check_orbit_indices(n, m)
         check_theta_deg(theta_deg)
@@ -106,155 +305,68 @@ def check_model_arguments(model: str, n: int, m: int, theta_deg, e, amplitude=No
         raise UserError(str(err)) from None
 
 
-def amplitude_to_internal(model: str, amplitude):
-    """Convert a command-line amplitude (degrees for angle models) to the package's units."""
-    return np.deg2rad(amplitude) if model in ("rotational", "exact") else np.asarray(amplitude, dtype=float)
+def model_point(args) -> dict:
+    """Return ``{"theta", "e", "amplitude"}`` of the command line as checked numbers (deg, CLI units).
 
-
-def amplitude_unit(model: str) -> str:
-    return "deg" if model in ("rotational", "exact") else "m"
+    The square model's angle is 45 deg. ``omega`` and ``g`` are checked too.
+    """
+    fam = family(args.model)
+    theta = parse_number(args.theta, "theta") if fam.uses_theta else 45.0
+    point = {"theta": theta, "e": parse_number(args.e, "e"), "amplitude": parse_number(args.amplitude, "amplitude")}
+    check_model_arguments(args.model, args.n, args.m, point["theta"], point["e"], point["amplitude"], args.omega,
+                          args.g)
+    return point
 
 
 # ----------------------------------------------------------------------------------------
-# wedgejax orbit
+# Output.
 # ----------------------------------------------------------------------------------------
 
 
-def _complex_pairs(z) -> list:
+def complex_pairs(z) -> list:
+    """Return complex values as ``[[re, im], ...]`` (JSON has no complex numbers)."""
+    import numpy as np
+
     return [[float(np.real(v)), float(np.imag(v))] for v in np.asarray(z).ravel()]
 
 
-def _finite_or_none(x):
+def finite_or_none(x):
+    """Return ``x`` as a float, None where it is not finite (JSON has no NaN), and 0 for -0."""
     x = float(x)
-    return x if math.isfinite(x) else None
+    return x + 0.0 if math.isfinite(x) else None
 
 
-def orbit_report(
-    model: str, n: int, m: int, theta_deg: float, e: float, amplitude: float, omega: float, g: float
-) -> dict:
-    """Return the JSON-ready description of one orbit (the output of ``wedgejax orbit``)."""
-    from .family import analyse
-    from .multipliers import LABELS
-    from .reasons import Reason
+def check_output(path, suffixes=None, option: str = "out") -> pathlib.Path:
+    """Return ``path`` as a Path if a file can be written there, else :class:`UserError`.
 
-    if model == "square":
-        theta_deg = 45.0  # the cartoon of Fig. 5 is the square wedge whatever --theta says
-    import jax
-
-    # One compiled call: eager evaluation of the exact model's nested solvers is several times slower.
-    run = jax.jit(analyse, static_argnums=(0, 1, 2))
-    a = run(model, n, m, np.deg2rad(theta_deg), e, amplitude_to_internal(model, amplitude), omega, g)
-    reason = Reason(int(a.reason))
-    exists = bool(a.exists)
-    state = {k: _finite_or_none(v) for k, v in a.state._asdict().items()}
-    report = {
-        "model": model,
-        "n": n,
-        "m": m,
-        "period": int(a.flight_times.shape[-1]),
-        "parameters": {"theta_deg": theta_deg, "e": e, f"amplitude_{amplitude_unit(model)}": amplitude,
-                       "omega_rad_per_s": omega, "g_m_per_s2": g},
-        "exists": exists,
-        "reason": reason.name.lower(),
-        "reason_text": reason.text,
-        "stability": LABELS[int(a.stability)],
-        "spectral_radius": _finite_or_none(a.spectral_radius) if exists else None,
-        "multipliers": _complex_pairs(a.multipliers) if exists else [],
-        "state": state,
-        "state_units": {"vr": "m/s (v_r / cos theta)", "vn": "m/s (v_n / sin theta)", "r": "m (r / cos theta)",
-                        "phase": "rad (omega t at the right-edge impact)"},
-        "flight_times": [_finite_or_none(t) for t in np.asarray(a.flight_times).ravel()],
-        "flight_times_unit": "s",
-    }
-    if model == "rotational" and n == 2 * m - 1:
-        from .orbits import rotational_minimum_amplitude
-
-        report["minimum_amplitude_deg"] = float(np.rad2deg(rotational_minimum_amplitude(m, np.deg2rad(theta_deg), e)))
-    return report
+    Checked before any computation: a known suffix, an existing folder, not a folder itself.
+    """
+    out = pathlib.Path(path)
+    if suffixes is not None and out.suffix.lower() not in suffixes:
+        raise UserError(f"--{option} {path}: write a {' or '.join(suffixes)} file")
+    folder = out.parent if str(out.parent) else pathlib.Path(".")
+    if not folder.is_dir():
+        raise UserError(f"--{option} {path}: folder {str(folder)!r} does not exist")
+    if out.is_dir():
+        raise UserError(f"--{option} {path}: is a folder")
+    if not os.access(folder, os.W_OK):
+        raise UserError(f"--{option} {path}: folder {str(folder)!r} is not writable")
+    return out
 
 
-def parse_number(text: str, name: str) -> float:
-    """Parse one number given on the command line (``parse_grid`` syntax, exactly one value)."""
-    values = parse_grid(text, name)
-    if values.size != 1:
-        raise UserError(f"--{name} {text}: give a single number here")
-    return float(values[0])
+@contextlib.contextmanager
+def atomic_output(path):
+    """Yield a temporary path beside ``path`` (same suffix) and rename it to ``path`` on success.
 
-
-def _run_orbit(args) -> int:
-    theta, e = parse_number(args.theta, "theta"), parse_number(args.e, "e")
-    amplitude = parse_number(args.amplitude, "amplitude")
-    check_model_arguments(args.model, args.n, args.m, theta, e, amplitude, args.omega, args.g)
-    report = orbit_report(args.model, args.n, args.m, theta, e, amplitude, args.omega, args.g)
-    if args.json:
-        print(json.dumps(report, indent=2))
-    else:
-        theta_used = report["parameters"]["theta_deg"]
-        print(f"{args.model} ({args.n}, {args.m}) orbit at theta = {theta_used:g} deg, e = {e:g}, "
-              f"amplitude = {amplitude:g} {amplitude_unit(args.model)}")
-        if not report["exists"]:
-            print(f"  no orbit: {report['reason_text']}")
-        else:
-            print(f"  stability: {report['stability']}, spectral radius {report['spectral_radius']:.12g}")
-            s = report["state"]
-            print(f"  state: V_r = {s['vr']:.6g} m/s, |V_n| = {s['vn']:.6g} m/s, R = {s['r']:.6g} m, "
-                  f"phase = {s['phase']:.6g} rad")
-            print("  flight times: " + ", ".join(f"{t:.6g} s" for t in report["flight_times"]))
-            print("  multipliers: " + ", ".join(f"{re:+.6g}{im:+.6g}j" for re, im in report["multipliers"]))
-    return 0
-
-
-def register(subparsers) -> None:
-    p = subparsers.add_parser("orbit", help="one periodic orbit: existence, multipliers, stability",
-                              description="Print one periodic orbit, its multipliers and its stability class.")
-    add_model_arguments(p)
-    p.add_argument("--json", action="store_true", help="print JSON instead of text")
-    p.set_defaults(func=_run_orbit)
-
-
-# ----------------------------------------------------------------------------------------
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="wedgejax",
-        description="Stability of bounce-juggling orbits in the vibrating wedge billiard "
-        "(Ronsse, Lefevre & Sepulchre 2007).",
-    )
-    from . import __version__
-
-    parser.add_argument("--version", action="version", version=f"wedgejax {__version__}")
-    subparsers = parser.add_subparsers(dest="verb", metavar="VERB")
-    for name in VERB_MODULES:
-        try:
-            module = sys.modules[__name__] if name == __name__ else importlib.import_module(name)
-        except ModuleNotFoundError as err:
-            if name.startswith(str(err.name)):  # a verb module not written yet
-                continue
-            raise
-        module.register(subparsers)
-    return parser
-
-
-def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 2
-    enable_x64()
+    An error or an interruption removes the temporary file: no half-written output is ever left.
+    """
+    out = pathlib.Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=f".tmp{out.suffix}", dir=out.parent or ".")
+    os.close(fd)
     try:
-        return int(args.func(args) or 0)
-    except UserError as err:
-        print(f"wedgejax {args.verb}: error: {err}", file=sys.stderr)
-        return 2
-    except BrokenPipeError:  # e.g. `wedgejax orbit | head -1`
-        sys.stdout = None
-        return 0
-    except KeyboardInterrupt:
-        print(f"wedgejax {args.verb}: interrupted", file=sys.stderr)
-        return 130
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+        yield pathlib.Path(tmp)
+        os.replace(tmp, out)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
