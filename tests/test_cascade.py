@@ -35,3 +35,22 @@ def test_doubled_branches_are_stable_between_their_flips(cascade):
     for br in cascade.branches[1:]:
         assert br.points.stable[1:-1].all()
         assert len(br.specials("flip")) == 1
+
+
+def test_branch_verb_on_the_ball(capsys):
+    import argparse
+    import json
+
+    from wedgejax import cli_branch
+
+    parser = argparse.ArgumentParser()
+    cli_branch.register(parser.add_subparsers())
+    args = parser.parse_args(["branch", "--model", "ball", "--e", "0.5", "--amplitude", "0.3:0.38",
+                              "--follow-flips", "1", "--json"])
+    assert args.func(args) == 0
+    report = json.loads(capsys.readouterr().out)
+    flips = [s for s in report["special_points"] if s["type"] == "flip"]
+    gamma = flips[0]["amplitude_m"] * OMEGA**2 / G
+    assert abs(gamma - np.sqrt((np.pi * (1 - E) / (1 + E)) ** 2 + 1)) < 1e-8
+    assert flips[0]["period"] == 1 and flips[0]["criticality"] == "supercritical"
+    assert [b["period"] for b in report["branches"]] == [1, 2]

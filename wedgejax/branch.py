@@ -894,3 +894,70 @@ def follow_flips(problem: BranchProblem, levels: int, opts: ContinuationPar = Co
     gaps = np.diff(f)
     ratios = gaps[:-1] / gaps[1:] if gaps.size >= 2 else np.zeros(0)
     return Cascade(branches, f, ratios)
+
+
+# ----------------------------------------------------------------------------------------
+# The bifurcation diagram of a named model (the computing behind ``wedgejax branch``)
+# ----------------------------------------------------------------------------------------
+
+
+def _pairs(z) -> list:
+    return [[float(np.real(v)), float(np.imag(v))] for v in np.asarray(z).ravel()]
+
+
+def diagram(model: str, n: int, m: int, theta: float, e: float, lo: float, hi: float, *, follow_flips: int = 0,
+            omega: float = 2.0 * np.pi, g: float = 9.81, max_steps: int = 300) -> dict:
+    """Return the bifurcation diagram of an orbit along the amplitude in ``[lo, hi]`` (package units), as JSON.
+
+    ``model``: ``rotational`` or ``linear`` (the (n, m) family, drive tied to the orbit as in the
+    paper) or ``ball`` (Holmes' ball, period ``n``). The branch is started from the closed form at
+    the middle of the range and followed both ways; ``follow_flips`` flips are switched onto.
+    """
+    from .orbits import ball_orbit, linear_orbit, rotational_orbit
+
+    if model == "ball":
+        family = lambda A: ball_orbit(n, e, A, omega, g)  # noqa: E731
+        key, to_cli = "amplitude_m", (lambda a: float(a))
+    else:
+        make = rotational_orbit if model == "rotational" else linear_orbit
+        family = lambda A: make(n, m, theta, e, A, omega, g)  # noqa: E731
+        key, to_cli = ("amplitude_deg", lambda a: float(np.rad2deg(a))) if model == "rotational" else \
+            ("amplitude_m", lambda a: float(a))
+    start = None
+    for frac in (0.5, 0.25, 0.75, 0.1, 0.9):
+        orbit = family(lo + frac * (hi - lo))
+        if bool(orbit.exists):
+            start = orbit
+            break
+    if start is None:
+        return {"model": model, "n": n, "m": m, "special_points": [], "branches": [], "note": "no orbit in range"}
+    problem = orbit_problem(start, "amplitude", family=None if model == "ball" else family)
+    opts = ContinuationPar(ds=0.01, ds_max=0.05, p_min=lo, p_max=hi, max_steps=max_steps)
+    halves = [continuation(problem, opts, direction=s) for s in (-1, 1)]
+    branches = [join(halves[0], halves[1])]
+    for _ in range(follow_flips):
+        flips = [i for i, s in enumerate(branches[-1].special_points) if s.type == "flip"]
+        if not flips:
+            break
+        branches.append(switch_flip(branches[-1], flips[0], opts._replace(ds=1e-3)))
+    specials, out = [], []
+    for br in branches:
+        for s in br.special_points:
+            d = {"type": s.type, "period": s.period * br.problem.base, key: to_cli(s.p),
+                 "multipliers": _pairs(s.multipliers), "state": [float(v) for v in s.x]}
+            if s.criticality:
+                d["criticality"] = s.criticality
+            if s.coefficient is not None:
+                d["coefficient"] = float(s.coefficient)
+            if s.angle is not None:
+                d["angle_rad"], d["strong_resonance"] = s.angle, s.strong_resonance
+            if s.reason is not None:
+                d["reason"] = Reason(s.reason).name.lower()
+            specials.append(d)
+        out.append({"period": br.problem.period * br.problem.base, "stop": br.stop,
+                    "points": [{key: to_cli(p), "state": [float(v) for v in x], "stable": bool(st),
+                                "spectral_radius": float(np.max(np.abs(lam)))}
+                               for x, p, st, lam in zip(br.points.x, br.points.p, br.points.stable,
+                                                        br.points.multipliers)]})
+    return {"model": model, "n": n, "m": m, "theta_deg": float(np.rad2deg(theta)), "e": e,
+            "range": [to_cli(lo), to_cli(hi)], "special_points": specials, "branches": out}

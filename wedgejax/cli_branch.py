@@ -1,0 +1,89 @@
+"""Verb ``branch`` of the command line: an orbit followed as a branch along the amplitude.
+
+``wedgejax branch --model rotational --n 1 --m 1 --theta 30 --e 0.5 --amplitude 7:9 --json`` prints the
+bifurcation diagram (:func:`wedgejax.branch.diagram`): ``special_points`` (typed ``fold``,
+``branch-point``, ``flip``, ``neimark-sacker``, ``existence``, with ``period``, the amplitude under
+``amplitude_deg`` or ``amplitude_m``, ``multipliers`` as ``[re, im]`` pairs and ``criticality``) and
+``branches`` (their points). Models: ``rotational``, ``linear``, ``ball`` (Holmes' ball, metres).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+
+from .cli import UserError
+
+MODELS = ("rotational", "linear", "ball")
+
+
+def _range(text: str):
+    try:
+        lo, hi = (float(v) for v in str(text).split(":"))
+    except ValueError:
+        raise UserError(f"--amplitude {text!r}: expected START:STOP") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+        raise UserError(f"--amplitude {text}: need 0 < START < STOP")
+    return lo, hi
+
+
+def _run_branch(args) -> int:
+    from .branch import diagram
+
+    if args.model not in MODELS:
+        raise UserError(f"unknown model {args.model!r}; choose one of: {', '.join(MODELS)}")
+    if not (0 < args.theta < 90) or not (0 <= args.e <= 1) or args.n < 1 or not (1 <= args.m <= args.n):
+        raise UserError("need 0 < theta < 90, 0 <= e <= 1, 1 <= m <= n")
+    lo, hi = _range(args.amplitude)
+    if args.model == "rotational":
+        lo, hi = np.deg2rad(lo), np.deg2rad(hi)
+    report = diagram(args.model, args.n, args.m, float(np.deg2rad(args.theta)), args.e, float(lo), float(hi),
+                     follow_flips=args.follow_flips, omega=args.omega, g=args.g)
+    if args.out:
+        _plot(report, args.out)
+    if args.json or not args.out:
+        print(json.dumps(report, indent=1))
+    return 0
+
+
+def _plot(report: dict, path: str) -> None:
+    from .figures._common import pyplot
+
+    plt = pyplot()
+    key = "amplitude_deg" if report["model"] == "rotational" else "amplitude_m"
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for br in report["branches"]:
+        a = np.array([p[key] for p in br["points"]])
+        y = np.array([p["spectral_radius"] for p in br["points"]])
+        st = np.array([p["stable"] for p in br["points"]])
+        ax.plot(a, np.where(st, y, np.nan), "-", lw=1.2, label=f"period {br['period']}")
+        ax.plot(a, np.where(~st, y, np.nan), "--", lw=1.0)
+    for s in report["special_points"]:
+        ax.axvline(s[key], color="0.6", lw=0.6)
+        ax.annotate(s["type"], (s[key], 1.0), rotation=90, fontsize=7, va="bottom")
+    ax.axhline(1.0, color="k", lw=0.6)
+    ax.set_xlabel(key.replace("_", " [") + "]")
+    ax.set_ylabel("spectral radius")
+    ax.legend(fontsize=7)
+    fig.savefig(path, bbox_inches="tight")
+    plt.close(fig)
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("branch", help="an orbit followed as a branch: special points, branch switching",
+                              description="Follow an orbit along the amplitude by pseudo-arclength continuation, "
+                              "typing its special points (fold, branch-point, flip, neimark-sacker, existence).")
+    p.add_argument("--model", default="rotational", help="rotational (deg), linear (m) or ball (m)")
+    p.add_argument("--n", type=int, default=1, help="frequency-locking index n (for ball: drive periods per bounce)")
+    p.add_argument("--m", type=int, default=1, help="index 1 <= m <= n")
+    p.add_argument("--theta", type=float, default=30.0, help="edge angle from the vertical, degrees")
+    p.add_argument("--e", type=float, default=0.5, help="coefficient of restitution")
+    p.add_argument("--amplitude", required=True, help="START:STOP (degrees for rotational, metres otherwise)")
+    p.add_argument("--follow-flips", type=int, default=0, help="flips to switch onto (period doubling)")
+    p.add_argument("--omega", type=float, default=2.0 * math.pi, help="drive frequency, rad/s")
+    p.add_argument("--g", type=float, default=9.81, help="gravity, m/s^2")
+    p.add_argument("--json", action="store_true", help="print the diagram as JSON")
+    p.add_argument("--out", help="write the diagram (spectral radius along the branches) to this image")
+    p.set_defaults(func=_run_branch)
