@@ -97,7 +97,8 @@ def test_neimark_sacker_coefficient_against_kuznetsov_closed_form():
 
     br = B.continuation(B.map_problem(f, [0.0, 0.0], -0.05), B.ContinuationPar(ds=0.01, p_max=0.05, max_steps=30))
     sp = br.specials("neimark-sacker")[0]
-    expected = (np.real(np.exp(-1j * th) * g21) / 2 - np.real((1 - 2 * lam) * np.conj(lam) ** 2 / (1 - lam) * g20 * g11) / 2
+    expected = (np.real(np.exp(-1j * th) * g21) / 2
+                - np.real((1 - 2 * lam) * np.conj(lam) ** 2 / (1 - lam) * g20 * g11) / 2
                 - abs(g11) ** 2 / 2 - abs(g02) ** 2 / 4)
     assert abs(sp.p) < 1e-10
     assert sp.angle == pytest.approx(th, abs=1e-10)
@@ -213,7 +214,8 @@ def test_rotational_crossing_branch_exchanges_stability(rotational_bp, fd_jacobi
     # The crossing branch is stable on one side, unstable on the other; the symmetric orbit the reverse.
     assert stable[below].all() != stable[above].all()
     assert stable[below].all() == (not stable[above].any())
-    sym = lambda A: bool(wedgejax.analyse("rotational", 1, 1, 30 * DEG, 0.5, A).stability == 0)  # noqa: E731
+    analyse = jax.jit(lambda A: wedgejax.analyse("rotational", 1, 1, 30 * DEG, 0.5, A).stability)
+    sym = lambda A: bool(analyse(A) == 0)  # noqa: E731
     assert sym(bp.p - 0.01 * DEG) == stable[above].all() and sym(bp.p + 0.01 * DEG) == stable[below].all()
     # Each point is a fixed point of the map at the paper's drive at that amplitude (independent
     # residual, wedgejax.orbits), and its multipliers match a finite-difference Jacobian.
@@ -223,9 +225,10 @@ def test_rotational_crossing_branch_exchanges_stability(rotational_bp, fd_jacobi
     assert np.max(np.abs(np.asarray(res))) < 1e-9
     from wedgejax.models import iterate
 
+    step = jax.jit(lambda y: iterate(wedgejax.State.from_vector(y), params, 1)[0].vector())
+
     def f(y):
-        return np.asarray(iterate(params.state_from_vector(jnp.asarray(y)) if hasattr(params, "state_from_vector")
-                                  else wedgejax.State.from_vector(jnp.asarray(y)), params, 1)[0].vector())
+        return np.asarray(step(jnp.asarray(y)))
 
     lam_fd = np.linalg.eigvals(fd_jacobian(f, x[j]))
     assert np.allclose(np.sort(np.abs(lam_fd)), np.sort(np.abs(cross.points.multipliers[j])), atol=1e-6)

@@ -117,6 +117,9 @@ class ContinuationPar(NamedTuple):
     location_tol: float = 1e-12
 
 
+DEFAULTS = ContinuationPar()
+
+
 class BranchPoints(NamedTuple):
     """The computed points of a branch: ``x`` (N, d), ``p`` (N,), complex ``multipliers`` (N, d),
     ``stable`` (N,), ``tangent`` (N, d + 1)."""
@@ -527,7 +530,7 @@ def _initial(problem: BranchProblem, opts: ContinuationPar, u0: np.ndarray, t0: 
     return _node(problem, c, t0)
 
 
-def continuation(problem: BranchProblem, opts: ContinuationPar = ContinuationPar(), *, direction: int = 1,
+def continuation(problem: BranchProblem, opts: ContinuationPar | None = None, *, direction: int = 1,
                  start: tuple | None = None) -> Branch:
     """Follow the branch of period-``problem.period`` orbits from ``(x0, p0)``.
 
@@ -536,6 +539,7 @@ def continuation(problem: BranchProblem, opts: ContinuationPar = ContinuationPar
     to ``t``) and the tangent to leave along (branch switching). Returns a :class:`Branch`; nothing
     raises on a failed step (the branch stops, ``stop`` says why).
     """
+    opts = DEFAULTS if opts is None else opts
     if start is None:
         u0 = np.concatenate([np.asarray(problem.x0, float).ravel(), [float(problem.p0)]])
         node = _initial(problem, opts, u0, None, direction)
@@ -611,7 +615,7 @@ def continuation(problem: BranchProblem, opts: ContinuationPar = ContinuationPar
 # ----------------------------------------------------------------------------------------
 
 
-def switch_flip(branch: Branch, index: int, opts: ContinuationPar = ContinuationPar(), *, eps: float = 1e-3,
+def switch_flip(branch: Branch, index: int, opts: ContinuationPar | None = None, *, eps: float = 1e-3,
                 sign: int = 1) -> Branch:
     """Return the period-doubled branch born at the flip ``branch.special_points[index]``.
 
@@ -620,6 +624,7 @@ def switch_flip(branch: Branch, index: int, opts: ContinuationPar = Continuation
     ``v . (x - x*) = eps`` (seeded at ``x* + sign eps v``), which lands on the side where the
     period-doubled orbit exists (past the flip if supercritical); then it is continued.
     """
+    opts = DEFAULTS if opts is None else opts
     sp = branch.special_points[index]
     if sp.type != "flip":
         raise ValueError(f"special point {index} is a {sp.type}, not a flip")
@@ -631,7 +636,7 @@ def switch_flip(branch: Branch, index: int, opts: ContinuationPar = Continuation
     return continuation(problem, opts, start=(u_star + eps * t0, t0))
 
 
-def switch_branch_point(branch: Branch, index: int, opts: ContinuationPar = ContinuationPar(), *,
+def switch_branch_point(branch: Branch, index: int, opts: ContinuationPar | None = None, *,
                         eps: float = 1e-4) -> Branch:
     """Return the branch crossing ``branch`` at its branch point ``special_points[index]``, both sides.
 
@@ -642,6 +647,7 @@ def switch_branch_point(branch: Branch, index: int, opts: ContinuationPar = Cont
     candidate) switches onto the problem of :func:`fixed_drive`, where it is a branch point of the
     residual.
     """
+    opts = DEFAULTS if opts is None else opts
     sp = branch.special_points[index]
     if sp.type != "branch-point":
         raise ValueError(f"special point {index} is a {sp.type}, not a branch point")
@@ -679,7 +685,8 @@ def fixed_drive(problem: BranchProblem, x, p) -> BranchProblem:
         new = step._replace(tie_offsets=False)
     else:
         params = _with_parameter(step.params, step.name, float(p))
-        frozen = jax.tree_util.tree_map(lambda a: np.asarray(a, float), _tied(params, step.state(jnp.asarray(x, float))))
+        frozen = _tied(params, step.state(jnp.asarray(x, float)))
+        frozen = jax.tree_util.tree_map(lambda a: np.asarray(a, float), frozen)
         new = step._replace(params=frozen, tie_offsets=False)
     return problem._replace(step=new, reason=_Reason(new), x0=np.asarray(x, float), p0=float(p),
                             meta={**(problem.meta or {}), "params": new.params, "tie_offsets": False})
@@ -868,7 +875,7 @@ class Cascade(NamedTuple):
     ratios: np.ndarray
 
 
-def follow_flips(problem: BranchProblem, levels: int, opts: ContinuationPar = ContinuationPar(), *,
+def follow_flips(problem: BranchProblem, levels: int, opts: ContinuationPar | None = None, *,
                  direction: int = 1, eps: float = 1e-3, shrink: float = 2.5) -> Cascade:
     """Return the cascade: continue until a flip, switch onto the doubled branch, ``levels`` times.
 
@@ -876,6 +883,7 @@ def follow_flips(problem: BranchProblem, levels: int, opts: ContinuationPar = Co
     stepped at most ``opts.ds_max / shrink^j`` (the period-``2^j`` branch is ~``alpha^j`` smaller in
     state, Feigenbaum's ``alpha ~ 2.5``). Stops early where a branch ends without a flip.
     """
+    opts = DEFAULTS if opts is None else opts
     o = opts._replace(stop_at=tuple(set(opts.stop_at) | {"flip"}))
     branch = continuation(problem, o, direction=direction)
     branches, flips = [branch], []
