@@ -232,3 +232,29 @@ def test_rotational_crossing_branch_exchanges_stability(rotational_bp, fd_jacobi
 
     lam_fd = np.linalg.eigvals(fd_jacobian(f, x[j]))
     assert np.allclose(np.sort(np.abs(lam_fd)), np.sort(np.abs(cross.points.multipliers[j])), atol=1e-6)
+
+
+def test_orbits_verb_finds_the_closed_form_and_the_crossing_orbit(capsys):
+    import argparse
+    import json
+
+    import wedgejax
+    from wedgejax import cli_branch
+    from wedgejax.orbits import orbit_residual
+
+    parser = argparse.ArgumentParser()
+    cli_branch.register(parser.add_subparsers())
+    args = parser.parse_args(["orbits", "--model", "rotational", "--theta", "30", "--e", "0.5",
+                              "--amplitude", "7.2", "--json"])
+    assert args.func(args) == 0
+    found = json.loads(capsys.readouterr().out)["orbits"]
+    closed = wedgejax.rotational_orbit(1, 1, 30 * DEG, 0.5, 7.2 * DEG)
+    first = found[0]
+    assert first["found_by"] == "closed form" and first["stability"] == "stable"
+    assert np.allclose(first["state"], np.asarray(closed.state.vector()), atol=1e-9)
+    others = [o for o in found[1:] if abs(o["state"][0]) > 1e-3]
+    assert others  # the V_r != 0 orbit of the transcritical exchange, unstable above A* = 7.0373 deg
+    res = jax.jit(lambda x: orbit_residual(x, closed.params, 1, tie_offsets=False))
+    for o in found:
+        assert np.max(np.abs(np.asarray(res(jnp.asarray(o["state"]))))) < 1e-9
+    assert any(o["stability"] == "unstable" for o in others)

@@ -969,3 +969,92 @@ def diagram(model: str, n: int, m: int, theta: float, e: float, lo: float, hi: f
                                                         br.points.multipliers)]})
     return {"model": model, "n": n, "m": m, "theta_deg": float(np.rad2deg(theta)), "e": e,
             "range": [to_cli(lo), to_cli(hi)], "special_points": specials, "branches": out}
+
+
+# ----------------------------------------------------------------------------------------
+# Every orbit at one drive (the computing behind ``wedgejax orbits``)
+# ----------------------------------------------------------------------------------------
+
+
+def _seeds(x0: np.ndarray, jac: np.ndarray, scale: np.ndarray) -> tuple[np.ndarray, list]:
+    """Return Newton seeds around ``x0`` (d,): itself, +/- each eigen-direction, and a small grid."""
+    seeds, names = [x0], ["closed form"]
+    lam, vec = np.linalg.eig(jac)
+    for i in range(lam.size):
+        for part, v in (("re", np.real(vec[:, i])), ("im", np.imag(vec[:, i]))):
+            if np.linalg.norm(v) < 1e-12 or (part == "im" and abs(np.imag(lam[i])) < 1e-12):
+                continue
+            v = v / np.max(np.abs(v / scale))
+            for s, eps in ((1, 0.05), (-1, 0.05), (1, 0.3), (-1, 0.3)):
+                seeds.append(x0 + s * eps * v)
+                names.append(f"Newton from eigenvector {i} ({part}) {'+' if s > 0 else '-'}{eps:g}")
+    d = x0.size
+    for j, (a, b) in enumerate([(a, b) for a in (-0.3, 0.3) for b in (-1.0, -0.4, 0.4, 1.0)]):
+        y = x0.copy()
+        y[0] += a * scale[0]
+        y[d - 1] += b  # the phase [rad] (or the last active coordinate)
+        seeds.append(y)
+        names.append(f"Newton from grid seed {j}")
+    return np.array(seeds), names
+
+
+def all_orbits(model: str, n: int, m: int, theta: float, e: float, amplitude: float, *, offsets=None,
+               omega: float = 2.0 * np.pi, g: float = 9.81) -> dict:
+    """Return every orbit of period <= the (n, m) family's at one drive, found by Newton from many seeds.
+
+    The drive is that of the paper's orbit at ``amplitude`` [rad for rotational, m for linear]
+    (``offsets = (phi_right, phi_left)`` [rad] replaces its offsets); the orbits are fixed points of the
+    family's ``k``-impact map at that drive (:func:`wedgejax.orbits.find_orbit`, ``tie_offsets=False``)
+    from seeds: the closed form, +/- its eigenvectors, a small grid; deduplicated. Each is reported with
+    ``stability``, ``spectral_radius``, ``state``, its least ``period`` and ``found_by``.
+    """
+    from .models import iterate
+    from .multipliers import LABELS, jacobian, orbit_stability
+    from .orbits import find_orbit, linear_orbit, rotational_orbit
+
+    make = rotational_orbit if model == "rotational" else linear_orbit
+    orbit = make(n, m, theta, e, amplitude, omega, g)
+    params = orbit.params
+    if offsets is not None:
+        params = params._replace(phi_right=float(offsets[0]), phi_left=float(offsets[1]))
+        orbit = orbit._replace(params=params)
+    k = int(orbit.period)
+    d = int(params.active_coordinates) if hasattr(params, "active_coordinates") else 4
+    full = np.asarray(orbit.state.vector(), float)
+    out = {"model": model, "n": n, "m": m, "period": k, "orbits": []}
+    if not bool(orbit.exists) and offsets is None:
+        out["note"] = "the paper's orbit does not exist here: no drive to analyse"
+        return out
+    x0 = full[:d]
+    scale = np.maximum(np.abs(x0), 1.0)
+    jac = np.asarray(jacobian(orbit)) if bool(orbit.exists) else np.eye(d)
+    seeds, names = _seeds(x0, jac, scale)
+    tail = jnp.asarray(full[d:])
+    state_of = params.state_from_vector if hasattr(params, "state_from_vector") else None
+    if state_of is None:
+        from .params import State
+
+        state_of = State.from_vector
+
+    def solve(y):
+        found = find_orbit(params, state_of(jnp.concatenate([y, tail])), k, tie_offsets=False)
+        mult = orbit_stability(found)
+        one, _ = iterate(found.state, params, 1)
+        dist = one.vector()[:d] - found.state.vector()[:d]
+        dist = dist.at[d - 1].set(wrap_angle(dist[d - 1]))
+        return found.state.vector()[:d], found.exists, mult.stability, mult.spectral_radius, jnp.max(jnp.abs(dist))
+
+    xs, ok, stab, rad, one_step = (np.asarray(a) for a in jax.jit(jax.vmap(solve))(jnp.asarray(seeds)))
+    kept: list = []
+    for i in np.flatnonzero(ok):
+        x = xs[i]
+        diff = np.abs(np.array([np.concatenate([x[:d - 1] - y[:d - 1], [np.angle(np.exp(1j * (x[d - 1] - y[d - 1])))]])
+                                for y in (o[0] for o in kept)]).reshape(-1, d) / scale)
+        if diff.size and np.min(np.max(diff, axis=1)) < 1e-6:
+            continue
+        kept.append((x, i))
+    for x, i in kept:
+        out["orbits"].append({"state": [float(v) for v in x], "stability": LABELS[int(stab[i])],
+                              "spectral_radius": float(rad[i]), "period": 1 if one_step[i] < 1e-8 * scale.max() else k,
+                              "found_by": names[i]})
+    return out

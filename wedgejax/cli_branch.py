@@ -1,10 +1,13 @@
-"""Verb ``branch`` of the command line: an orbit followed as a branch along the amplitude.
+"""Verbs ``branch`` and ``orbits`` of the command line: orbits followed as branches, and every orbit at a drive.
 
 ``wedgejax branch --model rotational --n 1 --m 1 --theta 30 --e 0.5 --amplitude 7:9 --json`` prints the
 bifurcation diagram (:func:`wedgejax.branch.diagram`): ``special_points`` (typed ``fold``,
 ``branch-point``, ``flip``, ``neimark-sacker``, ``existence``, with ``period``, the amplitude under
 ``amplitude_deg`` or ``amplitude_m``, ``multipliers`` as ``[re, im]`` pairs and ``criticality``) and
 ``branches`` (their points). Models: ``rotational``, ``linear``, ``ball`` (Holmes' ball, metres).
+
+``wedgejax orbits --model rotational --n 1 --m 1 --theta 30 --e 0.5 --amplitude 7.2 --json`` lists every
+orbit at the drive of the paper's orbit there (:func:`wedgejax.branch.all_orbits`).
 """
 
 from __future__ import annotations
@@ -71,6 +74,33 @@ def _plot(report: dict, path: str) -> None:
     plt.close(fig)
 
 
+def _run_orbits(args) -> int:
+    from .branch import all_orbits
+
+    if args.model not in ("rotational", "linear"):
+        raise UserError(f"--model {args.model}: orbits knows rotational and linear")
+    if not (0 < args.theta < 90) or not (0 <= args.e <= 1) or args.n < 1 or not (1 <= args.m <= args.n):
+        raise UserError("need 0 < theta < 90, 0 <= e <= 1, 1 <= m <= n")
+    amplitude = np.deg2rad(args.amplitude) if args.model == "rotational" else args.amplitude
+    offsets = None
+    if args.offsets:
+        try:
+            offsets = [float(v) for v in args.offsets.split(",")]
+        except ValueError:
+            raise UserError(f"--offsets {args.offsets!r}: expected PHI_R,PHI_L (rad)") from None
+        if len(offsets) != 2:
+            raise UserError(f"--offsets {args.offsets!r}: expected PHI_R,PHI_L (rad)")
+    report = all_orbits(args.model, args.n, args.m, float(np.deg2rad(args.theta)), args.e, float(amplitude),
+                        offsets=offsets, omega=args.omega, g=args.g)
+    if args.json:
+        print(json.dumps(report, indent=1))
+        return 0
+    for o in report["orbits"]:
+        print(f"period {o['period']}  {o['stability']:<9} radius {o['spectral_radius']:.6f}  state "
+              + ", ".join(f"{v:.6g}" for v in o["state"]) + f"  ({o['found_by']})")
+    return 0
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser("branch", help="an orbit followed as a branch: special points, branch switching",
                               description="Follow an orbit along the amplitude by pseudo-arclength continuation, "
@@ -87,3 +117,18 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print the diagram as JSON")
     p.add_argument("--out", help="write the diagram (spectral radius along the branches) to this image")
     p.set_defaults(func=_run_branch)
+
+    p = subparsers.add_parser("orbits", help="every orbit at the drive of the paper's orbit (Newton from many seeds)",
+                              description="Find every orbit of period <= the family's at the drive of the paper's "
+                              "(n, m) orbit at this amplitude, by Newton from many seeds, deduplicated.")
+    p.add_argument("--model", default="rotational", help="rotational (deg) or linear (m)")
+    p.add_argument("--n", type=int, default=1, help="frequency-locking index n")
+    p.add_argument("--m", type=int, default=1, help="index 1 <= m <= n")
+    p.add_argument("--theta", type=float, default=30.0, help="edge angle from the vertical, degrees")
+    p.add_argument("--e", type=float, default=0.5, help="coefficient of restitution")
+    p.add_argument("--amplitude", type=float, required=True, help="degrees for rotational, metres for linear")
+    p.add_argument("--offsets", help="PHI_R,PHI_L: drive offsets of (64) [rad] instead of the paper's orbit's")
+    p.add_argument("--omega", type=float, default=2.0 * math.pi, help="drive frequency, rad/s")
+    p.add_argument("--g", type=float, default=9.81, help="gravity, m/s^2")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=_run_orbits)
