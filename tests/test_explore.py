@@ -248,6 +248,13 @@ def test_worker_thread_gives_the_same_atlas(explorer):
         assert threaded.jobs.pool is not None
         assert np.array_equal(threaded.atlas.stability, explorer.atlas.stability)
         assert threaded.orbit.stability == "stable"
+        # The toolbar's zoom sets the limits; the window says it is computing; the timer's poll recomputes.
+        threaded.ax_atlas.set_xlim(40.0, 46.0)
+        threaded.ax_atlas.set_ylim(10.0, 16.0)
+        assert threaded.busy.get_visible()
+        threaded.poll()
+        threaded.wait()
+        assert threaded.atlas.view.theta == (40.0, 46.0) and not threaded.busy.get_visible()
     finally:
         threaded.close()
 

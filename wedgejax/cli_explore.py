@@ -137,7 +137,7 @@ def register(subparsers) -> None:
     p.add_argument("--theta", help="LO:HI of the edge angle, degrees (default 5:60)")
     p.add_argument("--e", default="0.5", help="coefficient of restitution in [0, 1] (default 0.5; a slider)")
     p.add_argument("--amplitude", help="LO:HI of the drive amplitude: degrees for rotational/exact (default 0.1:45), "
-                   "metres for linear/square (default 0.001:0.5)")
+                   "metres for linear/square (default 0.001:1)")
     p.add_argument("--resolution", default="160", help="atlas points per axis, N or NTHETAxNA (default 160), kept "
                    "on zoom")
     p.add_argument("--point", help="THETA:A of the opening orbit (default: the least spectral radius in the atlas)")

@@ -43,7 +43,7 @@ BOUNDARY_COLOURS = {"fold": "#1f4fd1", "flip": "#d62728", "neimark-sacker": "#9b
 BOUNDARY_NAMES = {"fold": "fold (+1)", "flip": "flip (−1)", "neimark-sacker": "Neimark–Sacker",
                   "existence": "existence"}
 ORBITS = ((1, 1), (3, 2), (5, 3), (2, 1), (3, 1))
-DEFAULT_WINDOWS = {"deg": ((5.0, 60.0), (0.1, 45.0)), "m": ((5.0, 60.0), (0.001, 0.5))}
+DEFAULT_WINDOWS = {"deg": ((5.0, 60.0), (0.1, 45.0)), "m": ((5.0, 60.0), (0.001, 1.0))}
 THETA_LIMITS = (0.05, 89.95)  # deg: the open interval (0, 90) of the wedge
 CHUNK = 4096  # points per compiled call of an atlas: small enough for a progress bar, large enough to be fast
 DECAY_PERIODS = 40
@@ -564,7 +564,7 @@ class Explorer:
     """The stability explorer window (see the module docstring); ``explorer.fig`` is its figure.
 
     ``model, n, m, e``: the opening orbit and restitution; ``theta`` (deg) and ``amplitude``
-    (deg or m) the opening window (default: 5-60 deg by 0.1-45 deg, or 0.001-0.5 m); ``resolution``:
+    (deg or m) the opening window (default: 5-60 deg by 0.1-45 deg, or 0.001-1 m); ``resolution``:
     grid points per axis (an int or ``(N_theta, N_A)``), kept on zoom so that the atlas is
     recomputed at the new scale; ``observations``: a file or text for :func:`read_observations`;
     ``point``: the opening orbit's ``(theta, A)`` (default: the least spectral radius of the
@@ -845,9 +845,10 @@ class Explorer:
 
     def _on_limits(self, _ax) -> None:
         # The toolbar's zoom and pan set the limits; the timer (or refresh) recomputes once both are set.
-        if not self.threaded:
+        if not self.threaded or self.atlas is None:
             return
-        self._show_busy("computing the atlas…")
+        if self._window() != (self.atlas.view.theta, self.atlas.view.amplitude):
+            self._show_busy("computing the atlas…")
 
     def _on_key(self, event) -> None:
         actions = {"x": self.export, "b": self.compute_basin, "d": self.toggle_colour, "a": self.calibrate,
@@ -919,10 +920,9 @@ class Explorer:
             self.image.set_clim(-0.5, 3.5)
         else:
             rho = np.where(atlas.exists, atlas.spectral_radius, np.nan).T
-            cmap = _radius_cmap()
             self.image.set_data(np.ma.masked_invalid(rho))
-            self.image.set_cmap(cmap)
-            self.image.set_clim(0.0, 1.5)
+            self.image.set_cmap(_radius_cmap())
+            self.image.set_clim(*radius_limits(rho))
         self.image.set_extent((th[0] - dt, th[-1] + dt, amp[0] - da, amp[-1] + da))
         ax.set_xlim(*v.theta)
         ax.set_ylim(*v.amplitude)
@@ -969,9 +969,16 @@ class Explorer:
     def _observation_handles(self):
         from matplotlib.lines import Line2D
 
-        return [Line2D([], [], marker="o", ms=5, mfc="white", mec="black", ls="none", label="observed stable"),
-                Line2D([], [], marker="x", ms=5, color="#b2182b", mew=1.4, ls="none", label="observed unstable"),
-                Line2D([], [], color="black", lw=1.0, marker="_", ms=7, label="observed stable interval")]
+        obs, handles = self.observations, []
+        if np.any(obs.stable):
+            handles.append(Line2D([], [], marker="o", ms=5, mfc="white", mec="black", ls="none",
+                                  label="observed stable"))
+        if np.any(~obs.stable):
+            handles.append(Line2D([], [], marker="x", ms=5, color="#b2182b", mew=1.4, ls="none",
+                                  label="observed unstable"))
+        if obs.intervals:
+            handles.append(Line2D([], [], color="black", lw=1.0, marker="_", ms=7, label="observed interval"))
+        return handles
 
     def _draw_observations(self) -> None:
         obs, ax = self.observations, self.ax_atlas
@@ -1195,10 +1202,18 @@ class Explorer:
         plt.close(self.fig)
 
 
+def radius_limits(rho) -> tuple[float, float]:
+    """Return colour limits for spectral radii ``rho``: symmetric about 1, from just below the least."""
+    finite = np.asarray(rho)[np.isfinite(rho)]
+    low = float(np.clip(finite.min() - 0.05, 0.0, 0.95)) if finite.size else 0.5
+    return low, 2.0 - low
+
+
 def _radius_cmap():
     import matplotlib
 
-    cmap = matplotlib.colormaps["viridis_r"].copy()
+    # Diverging about rho = 1: stable green-blue, unstable brown; no orbit as in the class view.
+    cmap = matplotlib.colormaps["BrBG_r"].copy()
     cmap.set_bad(CLASS_COLOURS[3])
     return cmap
 
