@@ -253,7 +253,8 @@ def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0
 def _metadata(model, n, m, theta, e, amplitude, omega, g, key, with_state, with_multipliers, chunk) -> dict:
     from .. import __version__
 
-    k = 1 if n == 2 * m - 1 else 2
+    registry = _registry()
+    k = registry.get(model).period(n, m) if registry is not None else (1 if n == 2 * m - 1 else 2)
     au = amplitude_unit(model)
     return {
         "format": FORMAT,

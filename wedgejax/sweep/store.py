@@ -340,7 +340,12 @@ def _write_npz(f, arrays: dict, compress: bool) -> None:
             info = zipfile.ZipInfo(name + ".npy", date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = method
             with zf.open(info, "w", force_zip64=True) as member:
-                np.lib.format.write_array(member, value, allow_pickle=False)
+                if value.dtype.kind in "biufc" and value.flags.c_contiguous:
+                    # The header, then the array's own buffer: no per-block copies (write_array's way).
+                    np.lib.format.write_array_header_1_0(member, np.lib.format.header_data_from_array_1_0(value))
+                    member.write(value.reshape(-1).view(np.uint8).data)
+                else:
+                    np.lib.format.write_array(member, value, allow_pickle=False)
 
 
 def save_atlas(path, atlas: Atlas, compress: bool = True) -> None:
