@@ -104,6 +104,36 @@ def test_click_draws_the_orbit_that_wedgejax_orbit_prints(explorer, capsys):
     assert np.exp(slope) == pytest.approx(report["spectral_radius"], rel=0.05)
 
 
+def test_a_second_click_compiles_nothing(explorer):
+    from wedgejax.simulate import positions_at, simulate
+
+    compiled = (ex._analyse_compiled(), ex._decay_compiled(), simulate, positions_at)
+    before = [f._cache_size() for f in compiled]
+    click(explorer, explorer.ax_atlas, 40.0, 11.0)
+    assert explorer.orbit.point["theta_deg"] == pytest.approx(40.0)
+    assert [f._cache_size() for f in compiled] == before
+
+
+def test_observation_files_in_every_accepted_form(tmp_path):
+    want = [(30.0, 7.04, 8.17), (43.0, 12.5, 18.0)]
+    text = ex.read_observations("30:7.04:8.17, 43:12.5:18")
+    (tmp_path / "obs.json").write_text(json.dumps([{"theta_deg": t, "interval": [lo, hi]} for t, lo, hi in want]
+                                                  + [{"theta_deg": 50, "amplitude_deg": 20, "stable": False}]))
+    js = ex.read_observations(tmp_path / "obs.json")
+    (tmp_path / "obs.csv").write_text("theta_deg,low,high\n30,7.04,8.17\n43,12.5,18\n")
+    table = ex.read_observations(tmp_path / "obs.csv")
+    for obs in (text, js, table):
+        assert obs.intervals == want and obs.for_calibration() == want
+    assert js.points.tolist() == [[50.0, 20.0]] and js.stable.tolist() == [False]
+    linear = tmp_path / "linear.csv"
+    linear.write_text("theta_deg,amplitude_m,stable\n45,0.2,yes\n45,0.3,true\n45,0.5,0\n")
+    obs = ex.read_observations(linear, "linear")
+    assert obs.stable.tolist() == [True, True, False] and obs.for_calibration() == [(45.0, 0.2, 0.3)]
+    for bad in ("30:8:7", "30:7", str(tmp_path / "linear.csv")):
+        with pytest.raises(ValueError):
+            ex.read_observations(bad)  # LOW > HIGH; not THETA:LOW:HIGH; no amplitude_deg column
+
+
 def test_zoom_recomputes_the_atlas_as_a_fresh_sweep_without_recompiling(explorer):
     from wedgejax.sweep import sweep
 

@@ -41,7 +41,7 @@ CLASS_NAMES = ("stable", "marginal", "unstable", "no orbit")
 BOUNDARY_COLOURS = {"fold": "#1f4fd1", "flip": "#d62728", "neimark-sacker": "#9b30c8", "existence": "#000000",
                     "other": "#ff7f0e"}
 BOUNDARY_NAMES = {"fold": "fold (+1)", "flip": "flip (−1)", "neimark-sacker": "Neimark–Sacker",
-                  "existence": "existence"}
+                  "existence": "existence", "other": "untyped"}
 ORBITS = ((1, 1), (3, 2), (5, 3), (2, 1), (3, 1))
 DEFAULT_WINDOWS = {"deg": ((5.0, 60.0), (0.1, 45.0)), "m": ((5.0, 60.0), (0.001, 1.0))}
 THETA_LIMITS = (0.05, 89.95)  # deg: the open interval (0, 90) of the wedge
@@ -188,8 +188,9 @@ def typed_boundaries(atlas: AtlasData) -> list[dict]:
     passes through the midpoints of the grid edges where the class changes; each piece is typed by
     what changes there: ``existence`` where the orbit stops existing, else the margin of
     :mod:`wedgejax.boundary` that changes sign (``fold``: a multiplier through +1, ``flip``: through
-    -1, ``neimark-sacker``: a complex pair through the circle). Returns ``[{"type", "points" (N, 2)}]``
-    in (theta [deg], A [deg or m]), a polyline per run of one type; accurate to the grid's cell.
+    -1, ``neimark-sacker``: a complex pair through the circle), or ``other`` where no margin is finite
+    on both sides (e = 1, whose Neimark-Sacker margin is undefined). Returns ``[{"type", "points"
+    (N, 2)}]`` in (theta [deg], A [deg or m]), a polyline per run of one type; accurate to the grid's cell.
     """
     from .figures._common import contour_lines
 
