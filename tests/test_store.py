@@ -42,6 +42,9 @@ def test_atomic_write_replaces_whole_or_not_at_all(tmp_path):
     mask = os.umask(0)
     os.umask(mask)
     assert path.stat().st_mode & 0o777 == 0o666 & ~mask  # not mkstemp's owner-only 0o600
+    with store.atomic_write(tmp_path / "t.json", "w") as f:  # text too (JSON reports)
+        json.dump({"a": 1}, f)
+    assert json.loads((tmp_path / "t.json").read_text()) == {"a": 1}
 
 
 # ----------------------------------------------------------------------------------------
