@@ -26,7 +26,6 @@ from .family import summary as summary
 from .family import sweep as sweep
 from .family import sweep_key as sweep_key
 from .progress import Progress as Progress
-from .progress import Progress as _Progress
 from .progress import bar as bar
 from .store import AXES as AXES
 from .store import FORMAT as FORMAT
@@ -36,15 +35,19 @@ from .store import STATE_COMPONENTS as STATE_COMPONENTS
 from .store import Atlas as Atlas
 from .store import AtlasFile as AtlasFile
 from .store import ChunkStore as ChunkStore
-from .store import ChunkStore as _ChunkStore
 from .store import SweepError as SweepError
 from .store import atomic_write as atomic_write
-from .store import available_memory as _available_memory
 from .store import available_memory as available_memory
 from .store import check_memory as check_memory
 from .store import load as load
 from .store import load_atlas as load_atlas
 from .store import save_atlas as save_atlas
+
+# The private names of the one-module sweep.py, for the scripts that used them (reading only:
+# the memory check looks ``available_memory`` up in :mod:`wedgejax.sweep.store`).
+_Progress = Progress
+_ChunkStore = ChunkStore
+_available_memory = available_memory
 
 __all__ = ["Atlas", "AtlasFile", "SweepError", "amplitude_unit", "atomic_write", "check_memory", "load",
            "load_atlas", "map_grid", "save_atlas", "summary", "sweep", "sweep_key"]

@@ -37,12 +37,27 @@ from ..multipliers import LABELS
 from ..params import STANDARD_GRAVITY
 from ..reasons import Reason
 from .engine import _effective_chunk, map_grid
-from .store import (AXES, FORMAT, FORMAT_VERSION, STATE_COMPONENTS, Atlas, ChunkStore, SweepError, check_memory,
-                    check_output, load_atlas, save_atlas, sweep_metadata)
+from .store import (
+    AXES,
+    FORMAT,
+    FORMAT_VERSION,
+    STATE_COMPONENTS,
+    Atlas,
+    ChunkStore,
+    SweepError,
+    check_memory,
+    check_output,
+    load_atlas,
+    save_atlas,
+    sweep_metadata,
+)
 
 # Above this many points the fixed points (state, flight times: 40-48 bytes a point) are only
 # kept when asked for; the classes and spectral radii (11 bytes a point) always are.
 STATE_AUTO_LIMIT = 10_000_000
+# Use wedgejax.kernels.point_function where it covers the orbit and neither the state nor the
+# multipliers are kept (False: always the plain analyse path).
+FUSED_KERNEL = True
 
 __all__ = ["STATE_AUTO_LIMIT", "amplitude_unit", "model_names", "summary", "sweep", "sweep_key"]
 
@@ -122,6 +137,8 @@ def _check(model, n, m, theta, e, amplitude, omega, g):
 
 def _fused_kernel(model: str, n: int, m: int) -> Callable | None:
     """Return :func:`wedgejax.kernels.point_function` for the orbit where that module covers it, else None."""
+    if not FUSED_KERNEL:
+        return None
     try:
         from .. import kernels
     except ImportError:
