@@ -285,6 +285,15 @@ def test_worker_thread_gives_the_same_atlas(explorer):
         threaded.poll()
         threaded.wait()
         assert threaded.atlas.view.theta == (40.0, 46.0) and not threaded.busy.get_visible()
+        # A slider dragged on while the atlas computes: only the last value's atlas is drawn.
+        for e in (0.6, 0.65, 0.7):
+            threaded.slider.set_val(e)
+        threaded.wait()
+        assert threaded.atlas.view.e == pytest.approx(0.7)
+        threaded.slider.set_val(0.6)
+        threaded.slider.set_val(0.7)  # and back before it finished: the stale atlas is not drawn
+        threaded.wait()
+        assert threaded.atlas.view.e == pytest.approx(0.7) and not threaded.busy.get_visible()
     finally:
         threaded.close()
 

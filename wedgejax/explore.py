@@ -705,9 +705,10 @@ class Explorer:
         theta, amplitude = self._window()
         view = self.view._replace(theta=theta, amplitude=amplitude)
         self.view = view
-        if self.atlas is not None and self.atlas.view == view and not self.jobs.busy("atlas"):
-            return
-        if self.atlas is None or self.atlas.view != view:
+        if self.atlas is not None and self.atlas.view == view:
+            if not self.jobs.busy("atlas"):
+                self.busy.set_visible(False)  # back to the drawn view: nothing to compute
+        else:
             self._progress = (0, view.resolution[0] * view.resolution[1])
             self._show_busy(f"computing the atlas ({view.resolution[0]} × {view.resolution[1]})…")
 
@@ -723,8 +724,11 @@ class Explorer:
         delivered = self.jobs.poll()
         if self.jobs.busy("atlas") and self._progress:
             done, total = self._progress
-            self.busy.set_text(f"computing the atlas… {100 * done / max(total, 1):.0f} %")
-            self._redraw()
+            text = f"computing the atlas… {100 * done / max(total, 1):.0f} %"
+            if text != self.busy.get_text() or not self.busy.get_visible():  # redraw only on news
+                self.busy.set_text(text)
+                self.busy.set_visible(True)
+                self._redraw()
         elif not self.jobs.busy("atlas"):
             theta, amplitude = self._window()
             if self.atlas is not None and (theta, amplitude) != (self.atlas.view.theta, self.atlas.view.amplitude):
@@ -751,6 +755,12 @@ class Explorer:
         self._redraw()
 
     def _atlas_done(self, atlas: AtlasData) -> None:
+        theta, amplitude = self._window()
+        if atlas.view != self.view._replace(theta=theta, amplitude=amplitude):
+            # The view moved on while this was computed (a queued request is dropped when its own view
+            # comes back): compute the current one instead of drawing a stale atlas.
+            self.refresh()
+            return
         self.atlas = atlas
         self.boundaries = typed_boundaries(atlas)
         self.busy.set_visible(False)
