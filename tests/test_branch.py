@@ -174,7 +174,8 @@ def rotational_bp():
     i = [s.type for s in br.special_points].index("branch-point")
     cross = B.switch_branch_point(br, i, opts._replace(ds=0.003, p_min=7.0 * DEG, p_max=7.08 * DEG,
                                                        max_steps=8))
-    return fam, br, br.special_points[i], cross
+    up = B.continuation(pr, opts._replace(p_max=8.25 * DEG, max_steps=60), direction=1)
+    return fam, br, br.special_points[i], cross, up
 
 
 def _closed_form_unit_crossing(fam):
@@ -194,7 +195,7 @@ def _closed_form_unit_crossing(fam):
 
 
 def test_rotational_branch_point_location_and_type(rotational_bp):
-    fam, br, bp, _ = rotational_bp
+    fam, br, bp, _, _ = rotational_bp
     assert bp.type == "branch-point"
     assert abs(bp.p - _closed_form_unit_crossing(fam)) < 1e-10
     assert bp.p / DEG == pytest.approx(7.0373, abs=1e-4)
@@ -206,7 +207,7 @@ def test_rotational_crossing_branch_exchanges_stability(rotational_bp, fd_jacobi
     import wedgejax
     from wedgejax.orbits import orbit_residual
 
-    fam, br, bp, cross = rotational_bp
+    fam, br, bp, cross, _ = rotational_bp
     x, p, stable = cross.points.x, cross.points.p, cross.points.stable
     assert np.max(np.abs(x[:, 0])) > 1e-3  # V_r != 0 off the branch point
     below, above = p < bp.p - 1e-6, p > bp.p + 1e-6
@@ -258,3 +259,19 @@ def test_orbits_verb_finds_the_closed_form_and_the_crossing_orbit(capsys):
     for o in found:
         assert np.max(np.abs(np.asarray(res(jnp.asarray(o["state"]))))) < 1e-9
     assert any(o["stability"] == "unstable" for o in others)
+
+
+def test_rotational_neimark_sacker_against_the_closed_form(rotational_bp):
+    # The paper's orbit loses stability where its closed-form spectral radius reaches 1 (bisected).
+    import wedgejax
+
+    fam, _, _, _, up = rotational_bp
+    ns = up.specials("neimark-sacker")
+    assert len(ns) == 1
+    radius = jax.jit(lambda A: wedgejax.analyse("rotational", 1, 1, 30 * DEG, 0.5, A).spectral_radius)
+    lo, hi = 8.0 * DEG, 8.3 * DEG
+    for _ in range(55):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if float(radius(mid)) < 1.0 else (lo, mid)
+    assert abs(ns[0].p - 0.5 * (lo + hi)) < 1e-10
+    assert ns[0].strong_resonance is None and ns[0].criticality in ("supercritical", "subcritical")

@@ -184,10 +184,8 @@ def compose(step: Callable, x, p, anchor, k):
 
 
 class _Kernels(NamedTuple):
-    system: Callable  # (u, k) -> (R, R_u)
-    jac: Callable  # (x, p, k) -> F_x at a fixed drive
+    system: Callable  # (u, k) -> (R, R_u, F_x at a fixed drive, first non-OK reason along the k steps)
     tensors: Callable  # (x, p, k) -> (A, B, C)
-    reason: Callable  # (x, p, k) -> first non-OK code along the k steps
     orbit: Callable  # (x, p, k) -> the k points of the orbit, (k, d)
 
 
@@ -203,7 +201,9 @@ def _kernels(step: Callable, reason: Callable | None, wrap: tuple) -> _Kernels:
         return r
 
     def system(u, k):
-        return residual(u, k), jax.jacfwd(residual)(u, k)
+        # One compiled call per point: residual, its Jacobian, the map's Jacobian, admissibility.
+        x, p = u[:-1], u[-1]
+        return residual(u, k), jax.jacfwd(residual)(u, k), jac(x, p, k), first_reason(x, p, k)
 
     def fixed_drive(x, p, k):
         return lambda y: compose(step, y, p, x, k)
@@ -232,8 +232,7 @@ def _kernels(step: Callable, reason: Callable | None, wrap: tuple) -> _Kernels:
         return jax.lax.scan(body, x, None, length=k)[1]
 
     # The orbit's length is static (it sets an output shape); the rest take k traced.
-    return _Kernels(jax.jit(system), jax.jit(jac), jax.jit(tensors), jax.jit(first_reason),
-                    jax.jit(orbit, static_argnums=2))
+    return _Kernels(jax.jit(system), jax.jit(tensors), jax.jit(orbit, static_argnums=2))
 
 
 def _k(problem: BranchProblem) -> _Kernels:
@@ -251,8 +250,14 @@ def multipliers_at(problem: BranchProblem, x, p) -> np.ndarray:
     return np.linalg.eigvals(_jx(problem, np.concatenate([np.asarray(x, float), [float(p)]])))
 
 
+def _eval(problem: BranchProblem, u: np.ndarray) -> tuple:
+    """Return ``(R, R_u, F_x, reason)`` at ``u = (x, p)`` as NumPy values (one compiled call)."""
+    r, ru, jx, code = _k(problem).system(jnp.asarray(u, float), int(problem.period))
+    return np.asarray(r), np.asarray(ru), np.asarray(jx), int(code)
+
+
 def _jx(problem, u):
-    return np.asarray(_k(problem).jac(jnp.asarray(u[:-1]), float(u[-1]), int(problem.period)))
+    return _eval(problem, u)[2]
 
 
 # ----------------------------------------------------------------------------------------
@@ -265,21 +270,21 @@ class _Corrected(NamedTuple):
     ok: bool
     iterations: int
     jac: np.ndarray | None  # R_u at u
+    jx: np.ndarray | None = None  # F_x at u (fixed drive)
+    code: int = int(Reason.NOT_CONVERGED)
 
 
 def _admissible(problem: BranchProblem, u: np.ndarray) -> int:
-    return int(_k(problem).reason(jnp.asarray(u[:-1]), float(u[-1]), int(problem.period)))
+    return _eval(problem, u)[3]
 
 
 def _correct(problem: BranchProblem, u_pred: np.ndarray, normal: np.ndarray, offset: float,
              opts: ContinuationPar, anchor: np.ndarray) -> _Corrected:
     """Newton on ``[R(u), normal . (u - anchor) - offset] = 0`` from ``u_pred``."""
-    system = _k(problem).system
-    k = int(problem.period)
     u = np.array(u_pred, dtype=float)
     step = np.inf
     for it in range(opts.newton_max_iter + 1):
-        r, ru = (np.asarray(a) for a in system(jnp.asarray(u), k))
+        r, ru, jx, code = _eval(problem, u)
         g = np.concatenate([r, [normal @ (u - anchor) - offset]])
         if not np.all(np.isfinite(g)) or not np.all(np.isfinite(ru)):
             return _Corrected(u, False, it, None)
@@ -287,7 +292,7 @@ def _correct(problem: BranchProblem, u_pred: np.ndarray, normal: np.ndarray, off
         # Converged: a small residual after a small step (quadratic convergence: the next is tiny).
         small = np.max(np.abs(g)) <= opts.newton_tol * scale
         if small and (step <= 1e-5 * scale or np.max(np.abs(g)) <= 1e-3 * opts.newton_tol * scale):
-            return _Corrected(u, True, it, ru)
+            return _Corrected(u, True, it, ru, jx, code)
         if it == opts.newton_max_iter:
             break
         try:
@@ -343,7 +348,7 @@ class _Node(NamedTuple):
 
 def _node(problem: BranchProblem, c: _Corrected, previous_t: np.ndarray) -> _Node:
     t = _tangent(c.jac, previous_t)
-    jx = _jx(problem, c.u)  # the map's Jacobian at a fixed drive (not the residual's)
+    jx = c.jx  # the map's Jacobian at a fixed drive (not the residual's)
     lam = np.linalg.eigvals(jx)
     return _Node(c.u, t, lam, _tests(problem, c.u, t, c.jac, jx, lam))
 
@@ -492,7 +497,7 @@ def _locate_existence(problem: BranchProblem, a: _Node, h: float, opts: Continua
     for _ in range(70):
         mid = 0.5 * (lo + hi)
         c = _correct(problem, a.u + mid * a.t, a.t, mid, opts, a.u)
-        good = c.ok and _admissible(problem, c.u) == Reason.OK
+        good = c.ok and c.code == Reason.OK
         if good:
             lo, best = mid, _node(problem, c, a.t)
         else:
@@ -521,7 +526,7 @@ def _initial(problem: BranchProblem, opts: ContinuationPar, u0: np.ndarray, t0: 
     ep[-1] = 1.0
     if t0 is None:
         c = _correct(problem, u0, ep, u0[-1], opts, np.zeros(d + 1))
-        if not c.ok or _admissible(problem, c.u) != Reason.OK:
+        if not c.ok or c.code != Reason.OK:
             return None
         return _node(problem, c, direction * ep)
     c = _correct(problem, u0, t0, 0.0, opts, u0)
@@ -557,7 +562,7 @@ def continuation(problem: BranchProblem, opts: ContinuationPar | None = None, *,
     while len(nodes) < opts.max_steps:
         a = nodes[-1]
         c = _correct(problem, a.u + h * a.t, a.t, h, opts, a.u)
-        good = c.ok and _admissible(problem, c.u) == Reason.OK
+        good = c.ok and c.code == Reason.OK
         if good:
             b = _node(problem, c, a.t)
             if a.t @ b.t < math.cos(opts.max_turn) and h > opts.ds_min:
@@ -655,7 +660,7 @@ def switch_branch_point(branch: Branch, index: int, opts: ContinuationPar | None
     if sp.meta == "fixed-drive":
         problem = fixed_drive(problem, sp.x, sp.p)
     u_star = np.concatenate([sp.x, [sp.p]])
-    _, ru = (np.asarray(a) for a in _k(problem).system(jnp.asarray(u_star), int(problem.period)))
+    _, ru, _, _ = _eval(problem, u_star)
     _, _, vt = np.linalg.svd(ru)
     null = vt[-2:].T  # (d + 1, 2)
     # The crossing tangent: the null vector least aligned with the old branch's tangent (exactly
@@ -919,7 +924,9 @@ def diagram(model: str, n: int, m: int, theta: float, e: float, lo: float, hi: f
 
     ``model``: ``rotational`` or ``linear`` (the (n, m) family, drive tied to the orbit as in the
     paper) or ``ball`` (Holmes' ball, period ``n``). The branch is started from the closed form at
-    the middle of the range and followed both ways; ``follow_flips`` flips are switched onto.
+    the middle of the range and followed both ways; the branches crossing it at its branch points
+    are computed (at the drive of the paper's orbit at each amplitude), and ``follow_flips`` flips
+    are switched onto (each from the last branch's first flip).
     """
     from .orbits import ball_orbit, linear_orbit, rotational_orbit
 
@@ -943,6 +950,10 @@ def diagram(model: str, n: int, m: int, theta: float, e: float, lo: float, hi: f
     opts = ContinuationPar(ds=0.01, ds_max=0.05, p_min=lo, p_max=hi, max_steps=max_steps)
     halves = [continuation(problem, opts, direction=s) for s in (-1, 1)]
     branches = [join(halves[0], halves[1])]
+    # The branches crossing at the branch points (the transcritical exchanges), then the flips.
+    for i, s in enumerate(branches[0].special_points):
+        if s.type == "branch-point":
+            branches.append(switch_branch_point(branches[0], i, opts._replace(ds=1e-3, max_steps=max_steps // 4)))
     for _ in range(follow_flips):
         flips = [i for i, s in enumerate(branches[-1].special_points) if s.type == "flip"]
         if not flips:
@@ -962,7 +973,9 @@ def diagram(model: str, n: int, m: int, theta: float, e: float, lo: float, hi: f
             if s.reason is not None:
                 d["reason"] = Reason(s.reason).name.lower()
             specials.append(d)
+        tied = isinstance(br.problem.step, _OrbitStep) and br.problem.step.tie_offsets
         out.append({"period": br.problem.period * br.problem.base, "stop": br.stop,
+                    "drive": "tied to the orbit (paper)" if tied else "held / the paper's orbit's at each amplitude",
                     "points": [{key: to_cli(p), "state": [float(v) for v in x], "stable": bool(st),
                                 "spectral_radius": float(np.max(np.abs(lam)))}
                                for x, p, st, lam in zip(br.points.x, br.points.p, br.points.stable,
