@@ -186,6 +186,19 @@ def test_interrupted_sweep_keeps_what_the_writer_had_queued(tmp_path):
     np.testing.assert_array_equal(resumed.spectral_radius, whole.spectral_radius)
 
 
+def test_short_sweeps_write_no_chunks_long_ones_all(tmp_path, monkeypatch):
+    theta = np.linspace(10, 60, 8) * DEG  # 80 points: two chunks of 64
+    written = []
+    write = store.ChunkStore.write
+    monkeypatch.setattr(store.ChunkStore, "write", lambda self, c, data: (written.append(c), write(self, c, data)))
+    a = sweep("rotational", 1, 1, theta, E, AMPLITUDE, chunk_size=64, progress=False, out=tmp_path / "a.npz")
+    assert written == [] and a.run["chunks_computed"] == 2  # done within CHECKPOINT_SECONDS: the file alone
+    monkeypatch.setattr(sw.family, "CHECKPOINT_SECONDS", 0.0)  # every chunk is kept as soon as it is done
+    b = sweep("rotational", 1, 1, theta, E, AMPLITUDE, chunk_size=64, progress=False, out=tmp_path / "b.npz")
+    assert sorted(written) == [0, 1] and sorted(os.listdir(tmp_path)) == ["a.npz", "b.npz"]
+    np.testing.assert_array_equal(load_atlas(tmp_path / "a.npz").spectral_radius, b.spectral_radius)
+
+
 # ----------------------------------------------------------------------------------------
 # Memory, summary, progress bar text.
 # ----------------------------------------------------------------------------------------

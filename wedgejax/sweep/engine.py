@@ -268,23 +268,36 @@ def map_grid(point: Callable, axes, constants=(), *, chunk_size: int = 100_000, 
             done += stop - start
     if done:
         bar.resume(done)
+    unsaved = []  # computed chunks not yet handed to the store (see ChunkStore.delay)
+
+    def save_unsaved():
+        for u in unsaved:
+            start, stop = grid.bounds(u)
+            store.save(u, {k: v[start:stop] for k, v in flat.items()})  # views: flat keeps them
+        unsaved.clear()
+
     try:
         # Chunk c + 1 is dispatched before chunk c is fetched, and the store writes on its own
         # thread: the devices compute while the host copies and writes.
         for c, out in batch.pipeline(lambda c: exe.launch(grid.coordinates(c, call), constants), exe.fetch, todo):
             start, stop = grid.bounds(c)
-            data = {k: v[: stop - start] for k, v in out.items()}
-            store_chunk(c, data)
+            store_chunk(c, {k: v[: stop - start] for k, v in out.items()})
             if store is not None:
-                store.save(c, data)
+                unsaved.append(c)
+                if time.perf_counter() - t0 >= store.delay:
+                    save_unsaved()
             computed += 1
             computed_points += stop - start
             done += stop - start
             bar.update(done)
+    except BaseException:
+        if store is not None:
+            save_unsaved()  # interrupted: everything computed goes to disk, for the resume
+        raise
     finally:
         bar.close()
         if store is not None:
-            store.flush()  # what was computed is on disk, even after an interruption
+            store.flush()
     seconds = time.perf_counter() - t0
     if count > 1:
         flat = _gather(flat, grid, mine, index, count)

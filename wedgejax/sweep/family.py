@@ -39,6 +39,7 @@ from ..reasons import Reason
 from .engine import _effective_chunk, map_grid
 from .store import (
     AXES,
+    CHECKPOINT_SECONDS,
     FORMAT,
     FORMAT_VERSION,
     STATE_COMPONENTS,
@@ -246,7 +247,8 @@ def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0
     if path is not None:
         description = {k: v for k, v in metadata.items() if k != "units"}
         description.update(theta=theta.tolist(), e=e.tolist(), amplitude=amplitude.tolist())
-        store = ChunkStore(Path(str(path) + ".partial") / key[:20], description, reuse=resume)
+        store = ChunkStore(Path(str(path) + ".partial") / key[:20], description, reuse=resume,
+                           delay=CHECKPOINT_SECONDS)
 
     point = _point_function(model, n, m, with_state, with_multipliers)
     label = f"{model} ({n}, {m})"

@@ -46,6 +46,9 @@ STATE_COMPONENTS = ("vr", "vn", "r", "phase")
 MEMORY_FRACTION = 0.8
 # Completed chunks waiting for the writer thread; bounds the memory the writes may hold back.
 WRITE_QUEUE = 4
+# A sweep that writes its whole atlas at the end keeps chunks on disk only once it has run this
+# long [s] (or when interrupted): a shorter one would lose less than this, and writes nothing twice.
+CHECKPOINT_SECONDS = 5.0
 
 __all__ = ["Atlas", "AtlasFile", "ChunkStore", "SweepError", "atomic_write", "available_memory", "check_memory",
            "check_output", "load", "load_atlas", "save_atlas", "sweep_metadata"]
@@ -186,12 +189,17 @@ class ChunkStore:
     :meth:`save` hands the chunk to a writer thread and returns at once (at most
     :data:`WRITE_QUEUE` chunks wait; then it blocks); :meth:`flush` waits for every write and
     re-raises the first error a write met. ``reuse=False``: stored chunks are ignored (and
-    overwritten). Raises :class:`SweepError` when the folder cannot be made (a file in the way).
+    overwritten). ``delay`` [s]: :func:`~wedgejax.sweep.map_grid` hands chunks over only once it
+    has run this long, or when it is interrupted; the chunks of a run that ends sooner are never
+    written (for callers that write the whole result themselves, as :func:`~wedgejax.sweep.sweep`
+    does with :data:`CHECKPOINT_SECONDS`). Raises :class:`SweepError` when the folder cannot be
+    made (a file in the way).
     """
 
-    def __init__(self, directory: Path, description: dict, reuse: bool = True):
+    def __init__(self, directory: Path, description: dict, reuse: bool = True, delay: float = 0.0):
         self.dir = Path(directory)
         self.reuse = reuse
+        self.delay = float(delay)
         for parent in reversed([self.dir, *self.dir.parents]):
             if parent.exists() and not parent.is_dir():
                 raise SweepError(f"{parent} is a file, where the completed chunks of this sweep are kept; "
