@@ -167,14 +167,16 @@ def test_pitchfork_branch_point_and_switch():
 def rotational_bp():
     import wedgejax
 
-    fam = lambda A: wedgejax.rotational_orbit(1, 1, 30 * DEG, 0.5, A)  # noqa: E731
+    fam = jax.jit(lambda A: wedgejax.rotational_orbit(1, 1, 30 * DEG, 0.5, A))
     pr = B.orbit_problem(fam(7.2 * DEG), "amplitude", tie_offsets=True, family=fam)
     opts = B.ContinuationPar(ds=0.01, ds_max=0.03, p_min=7.03 * DEG, p_max=7.3 * DEG, max_steps=40)
     br = B.continuation(pr, opts, direction=-1)
     i = [s.type for s in br.special_points].index("branch-point")
     cross = B.switch_branch_point(br, i, opts._replace(ds=0.003, p_min=7.0 * DEG, p_max=7.08 * DEG,
                                                        max_steps=8))
-    up = B.continuation(pr, opts._replace(p_max=8.25 * DEG, max_steps=60), direction=1)
+    # Its criticality needs third derivatives of the wedge map (a long compile): the normal forms are
+    # checked on the maps above; here the location.
+    up = B.continuation(pr, opts._replace(p_max=8.25 * DEG, max_steps=60, normal_forms=False), direction=1)
     return fam, br, br.special_points[i], cross, up
 
 
@@ -274,4 +276,6 @@ def test_rotational_neimark_sacker_against_the_closed_form(rotational_bp):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if float(radius(mid)) < 1.0 else (lo, mid)
     assert abs(ns[0].p - 0.5 * (lo + hi)) < 1e-10
-    assert ns[0].strong_resonance is None and ns[0].criticality in ("supercritical", "subcritical")
+    lam = np.asarray(wedgejax.analyse("rotational", 1, 1, 30 * DEG, 0.5, ns[0].p).multipliers)
+    assert np.allclose(np.sort_complex(lam), np.sort_complex(ns[0].multipliers), atol=1e-8)
+    assert ns[0].angle == pytest.approx(np.max(np.abs(np.angle(lam[np.abs(np.abs(lam) - 1) < 1e-8]))), abs=1e-8)

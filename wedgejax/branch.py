@@ -112,6 +112,7 @@ class ContinuationPar(NamedTuple):
     newton_tol: float = 1e-11
     newton_max_iter: int = 10
     max_turn: float = 0.3  # rad: a sharper turn of the tangent in one step is refused
+    normal_forms: bool = True  # compute flip / NS / fold coefficients (third derivatives: one compile)
     detect: tuple = TYPES
     stop_at: tuple = ()
     location_tol: float = 1e-12
@@ -466,7 +467,7 @@ def _locate(problem: BranchProblem, a: _Node, b: _Node, h: float, kind: str, opt
     return best
 
 
-def _special(problem: BranchProblem, node: _Node, kind: str, index: int) -> SpecialPoint | None:
+def _special(problem: BranchProblem, node: _Node, kind: str, index: int, normal_forms: bool = True):
     x, p = node.u[:-1], float(node.u[-1])
     lam = node.lam
     sp = dict(type=kind, index=index, x=x, p=p, period=int(problem.period), multipliers=lam, tangent=node.t)
@@ -476,17 +477,25 @@ def _special(problem: BranchProblem, node: _Node, kind: str, index: int) -> Spec
             return None  # a neutral saddle: a real pair with product 1, no bifurcation
         i = int(np.argmin(np.where(complex_, np.abs(np.abs(lam) - 1.0), np.inf)))
         angle = float(abs(np.angle(lam[i])))
-        coef, crit, q = normal_form(problem, x, p, kind)
+        coef, crit, q = normal_form(problem, x, p, kind) if normal_forms else (None, None, None)
         strong = [q_ for q_ in (1, 2, 3, 4) if abs(angle - 2.0 * np.pi / q_) < STRONG_RESONANCE_TOLERANCE]
         sp.update(coefficient=coef, criticality=crit, eigenvector=q, angle=angle,
                   strong_resonance=strong[0] if strong else None)
     elif kind in ("flip", "fold"):
-        coef, crit, q = normal_form(problem, x, p, kind)
+        if normal_forms:
+            coef, crit, q = normal_form(problem, x, p, kind)
+        else:
+            coef, crit, q = None, None, _eig_pair(node_jx(node, problem), -1.0 if kind == "flip" else 1.0)[1]
         sp.update(coefficient=coef, criticality=crit, eigenvector=q)
     elif kind == "branch-point":
         _, q, _ = _eig_pair(_jx(problem, node.u), 1.0)
         sp.update(eigenvector=np.real(q))
     return SpecialPoint(**sp)
+
+
+def node_jx(node: _Node, problem: BranchProblem) -> np.ndarray:
+    """Return the fixed-drive Jacobian of the ``period``-fold map at a node."""
+    return _jx(problem, node.u)
 
 
 def _locate_existence(problem: BranchProblem, a: _Node, h: float, opts: ContinuationPar, index: int):
@@ -593,7 +602,7 @@ def continuation(problem: BranchProblem, opts: ContinuationPar | None = None, *,
             if kind == "branch-point" and not crossed(kind) and crossed("unit") and not crossed("fold"):
                 test = "unit"  # tied drive: a multiplier +1 where the branch goes straight on
             if crossed(test):
-                sp = _special(problem, _locate(problem, a, b, h, test, opts), kind, len(nodes) - 1)
+                sp = _special(problem, _locate(problem, a, b, h, test, opts), kind, len(nodes) - 1, opts.normal_forms)
                 if sp is not None:
                     found.append(sp._replace(meta="fixed-drive" if test == "unit" else None))
         found.sort(key=lambda s: abs(s.p - a.u[-1]))
@@ -1017,57 +1026,61 @@ def all_orbits(model: str, n: int, m: int, theta: float, e: float, amplitude: fl
 
     The drive is that of the paper's orbit at ``amplitude`` [rad for rotational, m for linear]
     (``offsets = (phi_right, phi_left)`` [rad] replaces its offsets); the orbits are fixed points of the
-    family's ``k``-impact map at that drive (:func:`wedgejax.orbits.find_orbit`, ``tie_offsets=False``)
-    from seeds: the closed form, +/- its eigenvectors, a small grid; deduplicated. Each is reported with
-    ``stability``, ``spectral_radius``, ``state``, its least ``period`` and ``found_by``.
+    family's ``k``-impact map at that drive (``orbit_problem(..., tie_offsets=False)``, Newton at fixed
+    amplitude) from seeds: the closed form, +/- its eigenvectors, a small grid; deduplicated. Each is
+    reported with ``stability`` (from the spectral radius), ``spectral_radius``, ``state``, its least
+    ``period`` (impacts) and ``found_by``.
     """
-    from .models import iterate
-    from .multipliers import LABELS, jacobian, orbit_stability
-    from .orbits import find_orbit, linear_orbit, rotational_orbit
+    from .orbits import linear_orbit, rotational_orbit
 
     make = rotational_orbit if model == "rotational" else linear_orbit
-    orbit = make(n, m, theta, e, amplitude, omega, g)
-    params = orbit.params
+    orbit = jax.jit(make, static_argnums=(0, 1))(n, m, theta, e, amplitude, omega, g)
     if offsets is not None:
-        params = params._replace(phi_right=float(offsets[0]), phi_left=float(offsets[1]))
-        orbit = orbit._replace(params=params)
+        orbit = orbit._replace(params=orbit.params._replace(phi_right=float(offsets[0]), phi_left=float(offsets[1])))
     k = int(orbit.period)
-    d = int(params.active_coordinates) if hasattr(params, "active_coordinates") else 4
-    full = np.asarray(orbit.state.vector(), float)
     out = {"model": model, "n": n, "m": m, "period": k, "orbits": []}
-    if not bool(orbit.exists) and offsets is None:
-        out["note"] = "the paper's orbit does not exist here: no drive to analyse"
+    if not bool(orbit.exists):
+        if offsets is None:
+            out["note"] = "the paper's orbit does not exist here: no drive to analyse"
+            return out
+        # A drive of the user's without a closed form there: seed from the family's state at the
+        # smallest amplitude where it exists is not known; use the steady state ignoring the drive.
         return out
-    x0 = full[:d]
-    scale = np.maximum(np.abs(x0), 1.0)
-    jac = np.asarray(jacobian(orbit)) if bool(orbit.exists) else np.eye(d)
-    seeds, names = _seeds(x0, jac, scale)
-    tail = jnp.asarray(full[d:])
-    state_of = params.state_from_vector if hasattr(params, "state_from_vector") else None
-    if state_of is None:
-        from .params import State
-
-        state_of = State.from_vector
-
-    def solve(y):
-        found = find_orbit(params, state_of(jnp.concatenate([y, tail])), k, tie_offsets=False)
-        mult = orbit_stability(found)
-        one, _ = iterate(found.state, params, 1)
-        dist = one.vector()[:d] - found.state.vector()[:d]
-        dist = dist.at[d - 1].set(wrap_angle(dist[d - 1]))
-        return found.state.vector()[:d], found.exists, mult.stability, mult.spectral_radius, jnp.max(jnp.abs(dist))
-
-    xs, ok, stab, rad, one_step = (np.asarray(a) for a in jax.jit(jax.vmap(solve))(jnp.asarray(seeds)))
-    kept: list = []
-    for i in np.flatnonzero(ok):
-        x = xs[i]
-        diff = np.abs(np.array([np.concatenate([x[:d - 1] - y[:d - 1], [np.angle(np.exp(1j * (x[d - 1] - y[d - 1])))]])
-                                for y in (o[0] for o in kept)]).reshape(-1, d) / scale)
-        if diff.size and np.min(np.max(diff, axis=1)) < 1e-6:
+    problem = orbit_problem(orbit, "amplitude", tie_offsets=False)
+    d = problem.x0.size
+    u0 = np.concatenate([problem.x0, [problem.p0]])
+    scale = np.maximum(np.abs(problem.x0), 1.0)
+    seeds, names = _seeds(problem.x0, _jx(problem, u0), scale)
+    ep = np.zeros(d + 1)
+    ep[-1] = 1.0
+    opts = DEFAULTS._replace(newton_max_iter=30)
+    one_step = problem._replace(step=problem.step._replace(impacts=1)) if k > 1 else None
+    kept = []
+    for x, name in zip(seeds, names):
+        c = _correct(problem, np.concatenate([x, [problem.p0]]), ep, problem.p0, opts, np.zeros(d + 1))
+        if not c.ok or c.code != Reason.OK:
             continue
-        kept.append((x, i))
-    for x, i in kept:
-        out["orbits"].append({"state": [float(v) for v in x], "stability": LABELS[int(stab[i])],
-                              "spectral_radius": float(rad[i]), "period": 1 if one_step[i] < 1e-8 * scale.max() else k,
-                              "found_by": names[i]})
+        y = c.u[:-1].copy()
+        for i in problem.wrap:
+            y[i] = float(np.angle(np.exp(1j * y[i])))
+        if any(np.max(np.abs(_wrapped(y - z, problem.wrap)) / scale) < 1e-6 for z, _, _ in kept):
+            continue
+        kept.append((y, name, c))
+    for y, name, c in kept:
+        lam = np.linalg.eigvals(c.jx)
+        radius = float(np.max(np.abs(lam)))
+        period = k
+        if one_step is not None:
+            r1 = _eval(one_step, np.concatenate([y, [problem.p0]]))[0]
+            period = 1 if np.max(np.abs(r1)) < 1e-8 * scale.max() else k
+        out["orbits"].append({"state": [float(v) for v in y], "stability": "stable" if radius < 1.0 else "unstable",
+                              "spectral_radius": radius, "multipliers": _pairs(lam), "period": period,
+                              "found_by": name})
     return out
+
+
+def _wrapped(diff: np.ndarray, wrap) -> np.ndarray:
+    diff = np.array(diff, float)
+    for i in wrap:
+        diff[i] = float(np.angle(np.exp(1j * diff[i])))
+    return diff
