@@ -66,6 +66,7 @@ def test_opening_view_is_the_atlas_and_its_most_robust_orbit(explorer):
     a = explorer.atlas
     assert a.stability.shape == (RES, RES)
     assert a.theta[0] == WINDOW[0][0] and a.theta[-1] == WINDOW[0][1]
+    assert explorer._progress == (RES * RES, RES * RES)  # the batch evaluator reported its chunks
     # The opening orbit is the point of least spectral radius in the atlas.
     rho = np.where(a.exists, a.spectral_radius, np.inf)
     i, j = np.unravel_index(np.argmin(rho), rho.shape)

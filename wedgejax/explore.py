@@ -694,6 +694,8 @@ class Explorer:
         self.help = fig.text(0.62, 0.085, KEYS, fontsize=8, va="top", color="0.3")
         self.controls = [self.ax_slider, self.ax_model, self.ax_orbitsel, self.status, self.help,
                          *(b.ax for b in self.buttons.values())]
+        for widget in (self.slider, self.model_radio, self.orbit_radio, *self.buttons.values()):
+            widget.drawon = self.interactive  # a headless canvas would redraw the whole figure on every change
 
     # ---- computations --------------------------------------------------------------------
 
