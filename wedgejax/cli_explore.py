@@ -122,16 +122,16 @@ def _run_explore(args) -> int:
 
 
 def register(subparsers) -> None:
-    from .family import MODELS
-
+    # No JAX here (nor in wedgejax.family): building the parser stays instant; _arguments checks the model.
     p = subparsers.add_parser(
         "explore", help="interactive stability explorer: atlas, orbit, multipliers, decay, basin",
         description="Open a window on the stability atlas of one orbit over (theta, A) at a given e: click for the "
         "orbit in the wedge, its multipliers and the decay of a perturbation; zoom (scroll, or the toolbar) to "
         "recompute the atlas at the new scale; x exports the view (PNG, JSON, CSV), b draws the basin. "
         "--snapshot FILE writes the opening view to FILE and exits.")
-    p.add_argument("--model", default="rotational", choices=MODELS,
-                   help="rotational (Section V) or exact: amplitude in degrees; linear, square: in metres")
+    p.add_argument("--model", default="rotational",
+                   help="rotational (Section V) or exact: amplitude in degrees; linear (Section IV) or square "
+                   "(Fig. 5): amplitude in metres")
     p.add_argument("--n", type=int, default=1, help="frequency-locking index n >= 1 (37)")
     p.add_argument("--m", type=int, default=1, help="index 1 <= m <= n (38)")
     p.add_argument("--theta", help="LO:HI of the edge angle, degrees (default 5:60)")
