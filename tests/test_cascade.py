@@ -33,8 +33,9 @@ def test_flip_ratios_approach_feigenbaum_delta(cascade):
 def test_doubled_branches_are_stable_between_their_flips(cascade):
     # Each doubled branch is born stable at its flip (supercritical) and has no multiplier -1 before its own.
     for br in cascade.branches[1:]:
-        assert br.points.stable[1:-1].all()
-        assert len(br.specials("flip")) == 1
+        flip = br.specials("flip")
+        assert len(flip) == 1
+        assert br.points.stable[1:flip[0].index].all() and not br.points.stable[-1]
 
 
 def test_branch_verb_on_the_ball(capsys):

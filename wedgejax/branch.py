@@ -135,13 +135,16 @@ class BranchPoints(NamedTuple):
 class SpecialPoint(NamedTuple):
     """A special point of a branch.
 
-    ``type``: one of :data:`TYPES`; ``index``: the branch point just before it; ``x, p``: location;
+    ``type``: one of :data:`TYPES`; ``index``: its position among the branch's points (a special point
+    is stored as a point of the branch); ``x, p``: location;
     ``period``; ``multipliers`` (complex, of the ``period``-fold map); ``eigenvector``: the critical
     one (real for fold, branch point and flip, complex for Neimark-Sacker); ``coefficient``: the
     normal-form coefficient (``a``, ``c`` or ``d`` of the module docstring; None where undefined);
     ``criticality``: ``supercritical``/``subcritical`` (flip, Neimark-Sacker); ``angle``: the NS
     angle [rad]; ``strong_resonance``: ``q <= 4`` where the NS angle is ``2 pi / q``; ``reason``:
-    the :class:`~wedgejax.reasons.Reason` beyond an existence point; ``tangent``: the branch's.
+    the :class:`~wedgejax.reasons.Reason` beyond an existence point; ``tangent``: the branch's;
+    ``meta``: ``"fixed-drive"`` for a branch point found as a multiplier +1 of a branch whose drive
+    follows the orbit (it is switched on the problem of :func:`fixed_drive`).
     """
 
     type: str
@@ -583,7 +586,7 @@ def continuation(problem: BranchProblem, opts: ContinuationPar | None = None, *,
                 best, sp = _locate_existence(problem, a, h, opts, len(nodes) - 1)
                 if best is not a:
                     nodes.append(best)
-                specials.append(sp)
+                specials.append(sp._replace(index=len(nodes) - 1))
                 stop = "existence"
                 break
             if h <= opts.ds_min:
@@ -602,11 +605,16 @@ def continuation(problem: BranchProblem, opts: ContinuationPar | None = None, *,
             if kind == "branch-point" and not crossed(kind) and crossed("unit") and not crossed("fold"):
                 test = "unit"  # tied drive: a multiplier +1 where the branch goes straight on
             if crossed(test):
-                sp = _special(problem, _locate(problem, a, b, h, test, opts), kind, len(nodes) - 1, opts.normal_forms)
+                where = _locate(problem, a, b, h, test, opts)
+                sp = _special(problem, where, kind, 0, opts.normal_forms)
                 if sp is not None:
-                    found.append(sp._replace(meta="fixed-drive" if test == "unit" else None))
-        found.sort(key=lambda s: abs(s.p - a.u[-1]))
-        specials.extend(found)
+                    found.append((where, sp._replace(meta="fixed-drive" if test == "unit" else None)))
+        # The special points become points of the branch, in the order met.
+        found.sort(key=lambda f: float(a.t @ (f[0].u - a.u)))
+        for where, sp in found:
+            nodes.append(where)
+            specials.append(sp._replace(index=len(nodes) - 1))
+        found = [sp for _, sp in found]
         nodes.append(b)
         if any(s.type in opts.stop_at for s in found):
             stop = "stop_at"
@@ -711,7 +719,7 @@ def join(back: Branch, ahead: Branch) -> Branch:
     nb = back.points.p.size
     pts = BranchPoints(*(np.concatenate([a[::-1], b]) for a, b in zip(back.points, ahead.points)))
     pts = pts._replace(tangent=np.concatenate([-back.points.tangent[::-1], ahead.points.tangent]))
-    specials = [s._replace(index=nb - 1 - s.index - 1) for s in back.special_points]
+    specials = [s._replace(index=nb - 1 - s.index) for s in back.special_points]
     specials = specials[::-1] + [s._replace(index=s.index + nb) for s in ahead.special_points]
     return Branch(back.problem, pts, specials, f"{back.stop}|{ahead.stop}")
 

@@ -30,17 +30,34 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(12.0, 4.8), gridspec_kw={"width_ratios": [3, 1]})
     colours = plt.cm.viridis(np.linspace(0, 0.9, len(cas.branches)))
     data = {"figure": "cascade", "e": E, "gamma": "Gamma = A omega^2 / g", "branches": []}
-    for br, colour in zip(cas.branches, colours):
+    # Each branch ends at its flip; continue it (unstable, dashed) to the last flip for the picture.
+    last = float(cas.flips[-1]) if len(cas.flips) else None
+    pieces = []
+    for br in cas.branches:
+        pieces.append(br)
+        flips = br.specials("flip")
+        if flips and last is not None and flips[-1].p < last:
+            sp = flips[-1]
+            t = sp.tangent / np.linalg.norm(sp.tangent)
+            level = br.problem.period.bit_length() - 1
+            o = B.ContinuationPar(ds=1e-3 / 2.5**level, ds_max=0.01 / 2.5**level, p_max=last, max_steps=300,
+                                  detect=(), normal_forms=False)
+            pieces.append(B.continuation(br.problem, o, start=(np.concatenate([sp.x, [sp.p]]), t)))
+    for br in pieces:
         k = br.problem.period
+        colour = colours[k.bit_length() - 1]
         v = np.array([B.orbit_points(br.problem, x, p)[:, 0] for x, p in zip(br.points.x, br.points.p)])
         gamma = br.points.p * scale
         for j in range(k):
             for mask, ls in ((br.points.stable, "-"), (~br.points.stable, "--")):
                 y = np.where(mask, v[:, j], np.nan)
-                ax.plot(gamma, y, ls, color=colour, lw=1.0, label=f"period {k}" if (j == 0 and ls == "-") else None)
+                first = j == 0 and ls == "-" and any(br is b for b in cas.branches)
+                ax.plot(gamma, y, ls, color=colour, lw=1.0, label=f"period {k}" if first else None)
         for sp in br.specials("flip"):
             ax.plot(sp.p * scale, sp.x[0], "o", color="r", ms=3)
-        data["branches"].append({"period": k, "gamma": gamma, "v_first": v[:, 0], "stable": br.points.stable,
+        past = not any(br is b for b in cas.branches)
+        data["branches"].append({"period": k, "continued_past_flip": past, "gamma": gamma, "v_first": v[:, 0],
+                                 "stable": br.points.stable,
                                  "stop": br.stop})
     for i, f in enumerate(cas.flips[:4]):
         ax.annotate(f"PD {2**i}->{2**(i + 1)}", (f * scale, cas.branches[i].specials("flip")[0].x[0]),
