@@ -29,6 +29,7 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
     cas = B.follow_flips(B.ball_problem(E, 1.2), levels, B.ContinuationPar(ds=0.005, ds_max=0.01, max_steps=600))
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(12.0, 4.8), gridspec_kw={"width_ratios": [3, 1]})
     colours = plt.cm.viridis(np.linspace(0, 0.9, len(cas.branches)))
+    zoom = ax.inset_axes([0.08, 0.42, 0.42, 0.5])  # the accumulation of the flips
     data = {"figure": "cascade", "e": E, "gamma": "Gamma = A omega^2 / g", "branches": []}
     # Each branch ends at its flip; continue it (unstable, dashed) to the last flip for the picture.
     last = float(cas.flips[-1]) if len(cas.flips) else None
@@ -53,8 +54,10 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
                 y = np.where(mask, v[:, j], np.nan)
                 first = j == 0 and ls == "-" and any(br is b for b in cas.branches)
                 ax.plot(gamma, y, ls, color=colour, lw=1.0, label=f"period {k}" if first else None)
+                zoom.plot(gamma, y, ls, color=colour, lw=0.8)
         for sp in br.specials("flip"):
             ax.plot(sp.p * scale, sp.x[0], "o", color="r", ms=3)
+            zoom.plot(sp.p * scale, sp.x[0], "o", color="r", ms=2)
         past = not any(br is b for b in cas.branches)
         data["branches"].append({"period": k, "continued_past_flip": past, "gamma": gamma, "v_first": v[:, 0],
                                  "stable": br.points.stable,
@@ -62,10 +65,16 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
     for i, f in enumerate(cas.flips[:4]):
         ax.annotate(f"PD {2**i}->{2**(i + 1)}", (f * scale, cas.branches[i].specials("flip")[0].x[0]),
                     textcoords="offset points", xytext=(4, 6), fontsize=7)
+    if len(cas.flips) >= 3:
+        lo, hi = cas.flips[1] * scale, cas.flips[-1] * scale
+        zoom.set_xlim(lo - 0.1 * (hi - lo), hi + 0.05 * (hi - lo))
+        zoom.set_ylim(4.05, 4.45)
+        zoom.set_title("zoom: periods 4 and up", fontsize=7)
+        zoom.tick_params(labelsize=6)
     ax.set_xlabel("Gamma = A omega^2 / g  [-]")
     ax.set_ylabel("impact velocity v [m/s] (every point of the orbit)")
     ax.set_title(f"Holmes' ball, e = {E:g}: branches (solid stable, dashed unstable), flips (dots)")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="lower left")
     g_flips = cas.flips * scale
     lines = [f"flip {2**i:>3d}: Gamma = {g:.12f}" for i, g in enumerate(g_flips)]
     lines += [""] + [f"ratio {i + 1}: {r:.6f}" for i, r in enumerate(cas.ratios)]
