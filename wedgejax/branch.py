@@ -964,7 +964,9 @@ def diagram(model: str, n: int, m: int, theta: float, e: float, lo: float, hi: f
     if start is None:
         return {"model": model, "n": n, "m": m, "special_points": [], "branches": [], "note": "no orbit in range"}
     problem = orbit_problem(start, "amplitude", family=None if model == "ball" else family)
-    opts = ContinuationPar(ds=0.01, ds_max=0.05, p_min=lo, p_max=hi, max_steps=max_steps)
+    # At least ~20 points across the range (arclength includes the state, so usually more).
+    opts = ContinuationPar(ds=0.01, ds_max=min(0.05, max((hi - lo) / 20, 0.01)), p_min=lo, p_max=hi,
+                           max_steps=max_steps)
     halves = [continuation(problem, opts, direction=s) for s in (-1, 1)]
     branches = [join(halves[0], halves[1])]
     # The branches crossing at the branch points (the transcritical exchanges), then the flips.

@@ -61,8 +61,10 @@ def _plot(report: dict, path: str) -> None:
         a = np.array([p[key] for p in br["points"]])
         y = np.array([p["spectral_radius"] for p in br["points"]])
         st = np.array([p["stable"] for p in br["points"]])
-        ax.plot(a, np.where(st, y, np.nan), "-", lw=1.2, label=f"period {br['period']}")
-        ax.plot(a, np.where(~st, y, np.nan), "--", lw=1.0)
+        # Each line reaches one point past its stable (or unstable) stretch, so that they join.
+        solid = st | np.r_[False, st[:-1]] | np.r_[st[1:], False]
+        (line,) = ax.plot(a, np.where(solid, y, np.nan), "-", lw=1.2, label=f"period {br['period']}")
+        ax.plot(a, np.where(~st, y, np.nan), "--", lw=1.0, color=line.get_color())
     for s in report["special_points"]:
         ax.axvline(s[key], color="0.6", lw=0.6)
         ax.annotate(s["type"], (s[key], 1.0), rotation=90, fontsize=7, va="bottom")
