@@ -1,6 +1,7 @@
 """The command line: `wedgejax orbit` JSON and one-line errors."""
 
 import json
+import os
 import subprocess
 import sys
 
@@ -12,6 +13,8 @@ from wedgejax.cli import UserError, main, parse_grid
 from wedgejax.multipliers import orbit_stability
 
 DEG = np.pi / 180
+# In-process calls must not fill the user's compilation cache (tests/conftest.py may set this for all).
+os.environ.setdefault("WEDGEJAX_NO_CACHE", "1")
 
 
 def run(capsys, *argv):
@@ -80,3 +83,125 @@ def test_installed_entry_point_runs():
     assert proc.returncode == 0, proc.stderr
     report = json.loads(proc.stdout)
     assert report["period"] == 2 and report["exists"] is True
+
+
+# ----------------------------------------------------------------------------------------
+# The package wedgejax.cli: ranges, errors, laziness, the compilation cache.
+# ----------------------------------------------------------------------------------------
+
+
+def test_one_range_parser_for_every_form():
+    from wedgejax.cli import grid_count, parse_interval, parse_number
+
+    assert parse_interval("0.1:45", "range") == (0.1, 45.0)
+    assert parse_number("-0.5", "e") == -0.5
+    assert grid_count("1:89:400") == 400 and grid_count("30") == 1 and grid_count("1:2:x") == 1
+    for bad, fn in [("9:3", parse_interval), ("5", parse_interval), ("1:2", parse_number), ("nan", parse_number),
+                    ("inf:1:3", parse_grid), ("0:1:1e12", parse_grid)]:
+        with pytest.raises(UserError):
+            fn(bad, "x")
+
+
+def test_text_output_prints_zero_not_minus_zero(capsys):
+    """V_r of a period-one orbit is exactly 0 ((54)); the text output says 0, not -0."""
+    code, out, _ = run(capsys, "orbit")
+    assert code == 0 and "V_r = 0 m/s" in out and "-0 " not in out
+    assert "theta = 30 deg, e = 0.5, amplitude = 10 deg" in out  # the defaults, named
+
+
+@pytest.mark.parametrize("error, code, needle", [
+    (NotADirectoryError(20, "Not a directory", "atlas.npz.partial"), 2, "atlas.npz.partial: Not a directory"),
+    (PermissionError(13, "Permission denied", "/root/x"), 2, "Permission denied"),
+    (MemoryError(), 2, "not enough memory"),
+    (RuntimeError("RESOURCE_EXHAUSTED: Out of memory allocating 800000000000 bytes"), 2, "not enough memory"),
+    (ZeroDivisionError("a bug"), 1, "internal error: ZeroDivisionError: a bug"),
+])
+def test_any_failure_is_one_line(monkeypatch, capsys, error, code, needle):
+    import wedgejax.cli.orbit
+
+    def fail(*args, **kwargs):
+        raise error
+
+    monkeypatch.setattr(wedgejax.cli.orbit, "orbit_report", fail)
+    assert main(["orbit"]) == code
+    out, err = capsys.readouterr()
+    assert out == "" and err.count("\n") == 1 and needle in err and "Traceback" not in err
+
+
+def test_simulate_says_how_much_memory_a_huge_run_needs(capsys):
+    code, out, err = run(capsys, "simulate", "--impacts", "100000000000")
+    assert code == 2 and out == "" and err.count("\n") == 1 and " GB of memory" in err and "--impacts" in err
+
+
+def test_animate_refuses_mp4_without_ffmpeg_before_computing(monkeypatch, tmp_path, capsys):
+    from matplotlib import animation
+
+    import wedgejax.animate
+
+    def never(*args, **kwargs):
+        raise AssertionError("computed frames before checking the writer")
+
+    monkeypatch.setattr(animation.writers, "is_available", lambda name: False)
+    monkeypatch.setattr(wedgejax.animate, "juggling_frames", never)
+    code, out, err = run(capsys, "animate", "--amplitude", "7.5", "--out", str(tmp_path / "a.mp4"))
+    assert code == 2 and "ffmpeg" in err and err.count("\n") == 1 and not (tmp_path / "a.mp4").exists()
+
+
+def test_usage_errors_are_one_line(capsys):
+    for argv in (["orbit", "--n", "x"], ["orbit", "--bogus"], ["nosuchverb"], ["calibrate"]):
+        code, out, err = run(capsys, *argv)
+        assert code == 2 and out == "" and err.count("\n") == 1 and "error" in err, (argv, err)
+    assert run(capsys, "--version")[0] == 0
+
+
+LAZY = """
+import importlib.util, sys, types
+spec = importlib.util.find_spec("wedgejax")
+# The package's own __init__ is not the command line's: load wedgejax.cli without it.
+stub = types.ModuleType("wedgejax"); stub.__path__ = list(spec.submodule_search_locations); stub.__version__ = "0"
+sys.modules["wedgejax"] = stub
+import wedgejax.cli.app as app
+app.VERB_MODULES = [m for m in app.VERB_MODULES if m.startswith("wedgejax.cli.") or m in
+                    ("wedgejax.cli_sweep", "wedgejax.figures.cli")]
+for argv in (["--help"], ["orbit", "--help"], ["--version"], ["boundary", "--help"], ["simulate", "--help"]):
+    assert app.main(argv) == 0
+print(sorted(m for m in sys.modules if m == "jax" or m.startswith("jax.") or m == "matplotlib"))
+"""
+
+
+def test_help_and_version_import_no_jax():
+    """`wedgejax --help`, `VERB --help` and `--version` do not pay for importing JAX (issue 10)."""
+    proc = subprocess.run([sys.executable, "-c", LAZY], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_cache_folder_follows_the_environment(monkeypatch, tmp_path):
+    from wedgejax.cli.cache import cache_dir
+
+    monkeypatch.delenv("WEDGEJAX_NO_CACHE", raising=False)
+    monkeypatch.setenv("WEDGEJAX_CACHE_DIR", str(tmp_path / "c"))
+    assert cache_dir() == tmp_path / "c"
+    monkeypatch.delenv("WEDGEJAX_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    if sys.platform != "darwin":
+        assert cache_dir() == tmp_path / "xdg" / "wedgejax"
+    monkeypatch.setenv("WEDGEJAX_NO_CACHE", "1")
+    assert cache_dir() is None
+
+
+def test_second_call_loads_the_compiled_programs_from_the_cache(tmp_path):
+    """The first call fills the cache folder; the second gives the same answer from it."""
+    env = {k: v for k, v in os.environ.items() if k != "WEDGEJAX_NO_CACHE"}
+    env["WEDGEJAX_CACHE_DIR"] = str(tmp_path / "cache")
+    argv = [sys.executable, "-m", "wedgejax.cli", "orbit", "--amplitude", "7.5", "--json"]
+    first = subprocess.run(argv, capture_output=True, text=True, timeout=300, env=env)
+    assert first.returncode == 0, first.stderr
+    entries = sorted(p.name for p in (tmp_path / "cache" / "jax").iterdir())
+    assert entries
+    second = subprocess.run(argv, capture_output=True, text=True, timeout=300, env=env)
+    assert second.returncode == 0 and second.stdout == first.stdout
+    assert sorted(p.name for p in (tmp_path / "cache" / "jax").iterdir()) == entries  # nothing compiled anew
+    off = subprocess.run(argv, capture_output=True, text=True, timeout=300,
+                         env={**env, "WEDGEJAX_NO_CACHE": "1", "WEDGEJAX_CACHE_DIR": str(tmp_path / "off")})
+    assert off.returncode == 0 and off.stdout == first.stdout and not (tmp_path / "off").exists()

@@ -253,6 +253,12 @@ def _jsonable(x):
 @pytest.fixture()
 def record(monkeypatch):
     """Replace the heavy computations by recorders; return the list of calls."""
+    return install_recorders(monkeypatch)
+
+
+def install_recorders(monkeypatch) -> list:
+    """Replace the heavy computations by recorders of their arguments (also used by test_cli_hostile.py);
+    return the list the calls are appended to."""
     import wedgejax.animate
     import wedgejax.boundary
     import wedgejax.continuation

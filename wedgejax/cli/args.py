@@ -47,6 +47,7 @@ MODEL_HELP = (
 PARAMS = ("amplitude", "theta", "e")
 DEFAULTS = {"theta": "30", "e": "0.5", "amplitude": "10"}
 MAX_COUNT = 10_000_000  # values per axis of one grid: 80 MB of float64
+MAX_INDEX = 10_000  # n, m: an orbit of at most 10^4 drive periods (huge n overflow the compiled integers)
 
 # State units of the scaled post-impact state (V_r, |V_n|, R, phase), Section II.
 STATE_UNITS = {"vr": "m/s (v_r / cos theta)", "vn": "m/s (v_n / sin theta)", "r": "m (r / cos theta)",
@@ -291,6 +292,8 @@ def check_model_arguments(model: str, n: int, m: int, theta_deg, e, amplitude=No
     from ..params import check_amplitude, check_orbit_indices, check_positive, check_restitution, check_theta_deg
 
     family(model)
+    if max(abs(n), abs(m)) > MAX_INDEX:
+        raise UserError(f"n = {n}, m = {m}: the command line takes indices up to {MAX_INDEX} drive periods")
     try:
         check_orbit_indices(n, m)
         check_theta_deg(theta_deg)
