@@ -279,3 +279,16 @@ def test_rotational_neimark_sacker_against_the_closed_form(rotational_bp):
     lam = np.asarray(wedgejax.analyse("rotational", 1, 1, 30 * DEG, 0.5, ns[0].p).multipliers)
     assert np.allclose(np.sort_complex(lam), np.sort_complex(ns[0].multipliers), atol=1e-8)
     assert ns[0].angle == pytest.approx(np.max(np.abs(np.angle(lam[np.abs(np.abs(lam) - 1) < 1e-8]))), abs=1e-8)
+
+
+def test_strong_resonance_is_flagged():
+    # z -> i (1 + p) z + z^2 zb: a Neimark-Sacker point at p = 0 with angle pi/2 (1:4).
+    def f(x, p):
+        z = x[0] + 1j * x[1]
+        w = 1j * (1 + p) * z + z**2 * jnp.conj(z)
+        return jnp.stack([jnp.real(w), jnp.imag(w)])
+
+    br = B.continuation(B.map_problem(f, [0.0, 0.0], -0.05),
+                        B.ContinuationPar(ds=0.01, p_max=0.05, max_steps=30, normal_forms=False))
+    sp = br.specials("neimark-sacker")[0]
+    assert abs(sp.p) < 1e-10 and sp.strong_resonance == 4

@@ -972,7 +972,7 @@ def diagram(model: str, n: int, m: int, theta: float, e: float, lo: float, hi: f
     # The branches crossing at the branch points (the transcritical exchanges), then the flips.
     for i, s in enumerate(branches[0].special_points):
         if s.type == "branch-point":
-            branches.append(switch_branch_point(branches[0], i, opts._replace(ds=1e-3, max_steps=max_steps // 4)))
+            branches.append(switch_branch_point(branches[0], i, opts._replace(ds=1e-3)))
     for _ in range(follow_flips):
         flips = [i for i, s in enumerate(branches[-1].special_points) if s.type == "flip"]
         if not flips:
