@@ -130,7 +130,6 @@ def _check(model, n, m, theta, e, amplitude, omega, g):
     return int(n), int(m), theta, e, amplitude, float(omega), float(g)
 
 
-
 # ----------------------------------------------------------------------------------------
 # Sweeps of the orbit families.
 # ----------------------------------------------------------------------------------------
@@ -207,7 +206,8 @@ def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0
     a scalar or a 1-D array; the grid is their outer product in that order and every result has
     shape ``(N_theta, N_e, N_A)``. ``omega`` [rad/s] and ``g`` [m/s^2] are fixed. Each point is
     :func:`wedgejax.family.analyse`: the closed-form orbit (37)-(58), the Jacobian of its return map
-    by ``jacfwd``, the Schur-Cohn test and the roots of the characteristic polynomial.
+    by ``jacfwd``, the Schur-Cohn test and the roots of the characteristic polynomial (or, without
+    state and multipliers, the fused kernel of :mod:`wedgejax.kernels` where it covers the orbit).
 
     ``chunk_size`` points are evaluated per compiled call (memory is bounded by it; about 1e5 is
     fastest on a CPU; period-two orbits of a non-square wedge, whose phase relation (52) is solved
@@ -215,9 +215,11 @@ def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0
     complex multipliers. ``state``: keep the fixed points and flight times; None keeps them for
     grids of at most :data:`STATE_AUTO_LIMIT` points. ``progress``: None (a bar on a terminal
     for sweeps longer than a few seconds), True, False, or a callable ``progress(done, total)``.
-    ``out``: write the atlas there (``.npz``, see :func:`~wedgejax.sweep.save_atlas`) and keep completed chunks in
-    ``out + ".partial/"`` so that an interrupted sweep resumes (``resume=False`` recomputes);
-    an existing file that is not a wedgejax sweep is never overwritten. ``devices``: the local
+    ``out``: write the atlas there (``.npz``, see :func:`~wedgejax.sweep.save_atlas`; read it with
+    :func:`~wedgejax.sweep.load`) and keep completed chunks in ``out + ".partial/"`` (once the
+    sweep has run :data:`~wedgejax.sweep.store.CHECKPOINT_SECONDS`, and whenever it is
+    interrupted) so that an interrupted sweep resumes (``resume=False`` recomputes); an existing
+    file that is not a wedgejax sweep is never overwritten. ``devices``: the local
     devices to share the chunks (default all); ``parallel="devices"`` runs the one-device program
     on each device's block (bit-identical to one device), ``"mesh"`` one ``shard_map`` program over
     a :class:`jax.sharding.Mesh` (the same classes, floats within a few ulp).
