@@ -147,11 +147,24 @@ def test_zoom_recomputes_the_atlas_as_a_fresh_sweep_without_recompiling(explorer
     fresh = sweep("rotational", 1, 1, a.theta * DEG, 0.5, a.amplitude * DEG, state=False)
     assert np.array_equal(a.stability, fresh.stability[:, 0, :])
     assert np.allclose(a.spectral_radius, fresh.spectral_radius[:, 0, :], rtol=1e-12, equal_nan=True)
-    # The toolbar's zoom sets the limits; the next poll of the window recomputes.
-    explorer.ax_atlas.set_xlim(40.0, 46.0)
-    explorer.ax_atlas.set_ylim(10.0, 16.0)
-    explorer.poll()
-    assert explorer.atlas.theta[0] == 40.0 and explorer.atlas.amplitude[-1] == 16.0
+    # The toolbar's zoom: drag a rectangle; on release the atlas is recomputed on it.
+    from matplotlib.backend_bases import NavigationToolbar2
+
+    canvas, ax = explorer.fig.canvas, explorer.ax_atlas
+    toolbar = NavigationToolbar2(canvas)
+    toolbar.zoom()
+    corners = [ax.transData.transform(p) for p in ((40.0, 10.0), (46.0, 16.0))]
+    for name, (px, py) in zip(("button_press_event", "motion_notify_event", "button_release_event"),
+                              (corners[0], corners[1], corners[1])):
+        held = {"buttons": {1}} if name == "motion_notify_event" else {}
+        canvas.callbacks.process(name, MouseEvent(name, canvas, px, py, button=1, **held))
+    toolbar.zoom()  # off again
+    canvas.toolbar = None
+    a = explorer.atlas
+    assert (a.theta[0], a.theta[-1], a.amplitude[0], a.amplitude[-1]) == (*ax.get_xlim(), *ax.get_ylim())
+    assert a.theta[[0, -1]] == pytest.approx([40.0, 46.0], abs=0.1)  # to the pixel
+    assert a.amplitude[[0, -1]] == pytest.approx([10.0, 16.0], abs=0.1)
+    assert explorer.atlas.run["compile_seconds"] == 0.0
     key(explorer, "h")
     assert explorer.atlas.view.theta == WINDOW[0]
 

@@ -602,6 +602,7 @@ class Explorer:
         self.selected = point
         self._progress = None
         self._exports = 0
+        self._following = False
         self._fig = fig
         self._build(threaded)
         self.refresh(wait=True)
@@ -649,7 +650,8 @@ class Explorer:
         canvas = fig.canvas
         self._cids = [canvas.mpl_connect("button_press_event", self._on_click),
                       canvas.mpl_connect("scroll_event", self._on_scroll),
-                      canvas.mpl_connect("key_press_event", self._on_key)]
+                      canvas.mpl_connect("key_press_event", self._on_key),
+                      canvas.mpl_connect("draw_event", self._on_draw)]
         ax.callbacks.connect("xlim_changed", self._on_limits)
         ax.callbacks.connect("ylim_changed", self._on_limits)
         self.timer = None
@@ -834,6 +836,15 @@ class Explorer:
             return
         self.select(float(event.xdata), float(event.ydata))
         self._redraw()
+
+    def _on_draw(self, _event) -> None:
+        # Without the worker's timer, follow a window the toolbar's zoom or pan changed when it redraws.
+        if not self.threaded and not self._following:
+            self._following = True
+            try:
+                self.poll()
+            finally:
+                self._following = False
 
     def _on_scroll(self, event) -> None:
         """Zoom about the cursor: in by 1.5 per step up, out per step down; the atlas is recomputed."""
