@@ -36,9 +36,7 @@ class Frames(NamedTuple):
 
 
 def _omega(params) -> float:
-    from .simulate import _omega as omega
-
-    return float(np.asarray(omega(params)))
+    return float(np.asarray(params.drive_omega))
 
 
 def juggling_frames(start, params, duration: float = 4.0, fps: float = 20.0, pucks: int = 1,
@@ -79,7 +77,7 @@ def juggling_frames(start, params, duration: float = 4.0, fps: float = 20.0, puc
         one = type(start)(*(leaf[p] for leaf in start))
         sim_p = type(sim)(type(sim.states)(*(leaf[p] for leaf in sim.states)), sim.times[p], sim.flight_times[p],
                           sim.reasons[p], sim.edges)
-        states, times, edges = prepend(one, sim_p, edge)
+        states, times, edges = prepend(one, sim_p, edge, params)
         balls.append(np.asarray(positions_at(states, times, edges, params, jnp.asarray(t + offsets[p]))))
     length = _edge_length(np.stack(balls), params)
     t0 = float(np.asarray(drive_time(type(start)(*(leaf[0] for leaf in start)), params, edge)))

@@ -62,7 +62,9 @@ _TEXT = {
     Label.ESCAPED: "escaped: no further impact",
 }
 
-LABELS = tuple(label.name.lower() for label in Label)
+#: The basin labels, indexed by :class:`Label` code.
+BASIN_LABELS = tuple(label.name.lower() for label in Label)
+LABELS = BASIN_LABELS  # the name older scripts use
 
 
 class Basins(NamedTuple):
@@ -101,16 +103,17 @@ def mirror_orbit(orbit: Orbit) -> Orbit:
 def slice_starts(orbit: Orbit, first: str, first_offsets, second: str, second_offsets, relative=True) -> State:
     """Return a 2-D grid of starts through the orbit's state, leaves of shape ``(len(first), len(second))``.
 
-    ``first`` and ``second`` name State coordinates (``"vr"``, ``"vn"``, ``"r"``, ``"phase"``);
+    ``first`` and ``second`` name state coordinates (for the wedges ``"vr"``, ``"vn"``, ``"r"``, ``"phase"``);
     the others stay at the orbit's values. With ``relative`` the offsets of ``vr``/``vn`` are in units
     of the orbit's ``|V_n|`` and those of ``r`` in units of its ``R`` (dimensionless, so that orbits
     at different drive frequencies compare); phase offsets are always radians.
     """
-    fields = State._fields
+    cls = orbit.params.state_type
+    fields = cls._fields
     if first not in fields or second not in fields or first == second:
         raise ValueError(f"choose two different coordinates among {fields}, got {first!r}, {second!r}")
-    vscale, rscale = orbit_scale(orbit)
-    units = {"vr": vscale, "vn": vscale, "r": rscale, "phase": 1.0}
+    scales = orbit_scale(orbit)  # one per active coordinate; inactive ones (an inert phase) in radians
+    units = {name: (scales[i] if i < len(scales) else 1.0) for i, name in enumerate(fields)}
     a = jnp.asarray(first_offsets)[:, None]
     b = jnp.asarray(second_offsets)[None, :]
     values = {}
@@ -121,7 +124,7 @@ def slice_starts(orbit: Orbit, first: str, first_offsets, second: str, second_of
         elif name == second:
             leaf = leaf + b * (units[name] if relative else 1.0)
         values[name] = leaf
-    return State(**values)
+    return cls(**values)
 
 
 def classify(starts, orbit: Orbit, impacts: int = 400, max_period: int = 4, tol=1e-6, target_tol=1e-4,
@@ -150,7 +153,7 @@ def _classify(starts, orbit: Orbit, mirror: Orbit, impacts: int, max_period: int
     length = 2 * max_period
     k = orbit.period
     starts, shape = _broadcast(starts, params)
-    starts = _wrap_phase(starts)
+    starts = _wrap_phase(starts, params)
     cls = type(starts)
 
     # One scan over impacts + length impacts; the carry keeps the last length + 1 states (a ring
@@ -159,7 +162,7 @@ def _classify(starts, orbit: Orbit, mirror: Orbit, impacts: int, max_period: int
         s, reason, ed, hist = carry
         nxt, _, code = step_with_reason(s, params, ed)
         reason = jnp.where(reason != Reason.OK, reason, code)
-        nxt = _wrap_phase(nxt)
+        nxt = _wrap_phase(nxt, params)
         hist = cls(*(jnp.concatenate([h[..., 1:], x[..., None]], -1) for h, x in zip(hist, nxt)))
         return (nxt, reason, 1 - ed, hist), None
 
@@ -191,7 +194,7 @@ def _classify(starts, orbit: Orbit, mirror: Orbit, impacts: int, max_period: int
         Label.NOT_CONVERGED,
     ).astype(jnp.int32)
     period = jnp.where(reason == Reason.OK, period, 0)
-    return Basins(label, reason, period, d_target, _wrap_phase(last))
+    return Basins(label, reason, period, d_target, _wrap_phase(last, params))
 
 
 def fractions(basins: Basins) -> dict[str, float]:

@@ -39,7 +39,19 @@ import numpy as np
 from jax import Array
 
 from .family import analyse, orbit_of
-from .multipliers import LABELS, Stability, characteristic_polynomial, jacobian
+from .multipliers import LABELS, Stability, jacobian
+from .polynomial import (  # noqa: F401  (re-exported: the margins used to live here)
+    _determinant,
+    characteristic_polynomial,
+    companion,
+    critical_pair,
+    flip_margin,
+    fold_margin,
+    neimark_sacker_margin,
+    schur_cohn_inner,
+    second_compound,
+    stability_margins,
+)
 from .orbits import steady_state
 from .params import STANDARD_GRAVITY, as_array
 
@@ -67,115 +79,6 @@ class Point(NamedTuple):
 def make_point(theta=0.0, e=0.0, amplitude=0.0, omega=TWO_PI, g=STANDARD_GRAVITY) -> Point:
     """Return a :class:`Point` of float arrays (unused entries may stay 0)."""
     return Point(*(as_array(v) for v in (theta, e, amplitude, omega, g)))
-
-
-# ----------------------------------------------------------------------------------------
-# Test functions of the characteristic polynomial.
-# ----------------------------------------------------------------------------------------
-
-
-def companion(poly: Array) -> Array:
-    """Return the companion matrix of a monic polynomial (highest power first), shape ``(..., d, d)``.
-
-    Its characteristic polynomial is ``poly``, so it has the same eigenvalues as ``J``.
-    """
-    d = poly.shape[-1] - 1
-    top = -poly[..., None, 1:]
-    below = jnp.broadcast_to(jnp.eye(d - 1, d, dtype=poly.dtype), poly.shape[:-1] + (d - 1, d))
-    return jnp.concatenate([top, below], axis=-2)
-
-
-def second_compound(mat: Array) -> Array:
-    """Return the second compound (bialternate square) of ``mat``: all 2x2 minors.
-
-    Rows and columns are the pairs ``i < j`` in lexicographic order; its eigenvalues are the
-    products ``lambda_i lambda_j`` of the eigenvalues of ``mat``. Shape ``(..., D, D)``, ``D = d(d-1)/2``.
-    """
-    d = mat.shape[-1]
-    i, j = np.triu_indices(d, 1)
-    a = mat[..., i[:, None], i[None, :]] * mat[..., j[:, None], j[None, :]]
-    b = mat[..., i[:, None], j[None, :]] * mat[..., j[:, None], i[None, :]]
-    return a - b
-
-
-def fold_margin(poly: Array) -> Array:
-    """Return ``p(1) = det(I - J)``: zero where a multiplier is 1 (fold)."""
-    return jnp.sum(poly, axis=-1)
-
-
-def flip_margin(poly: Array) -> Array:
-    """Return ``(-1)^d p(-1) = det(I + J)``: zero where a multiplier is -1 (flip)."""
-    d = poly.shape[-1] - 1
-    signs = (-1.0) ** (d - np.arange(d + 1))  # (-1)^(power) for each coefficient
-    return (-1.0) ** d * jnp.sum(poly * signs, axis=-1)
-
-
-def _determinant(mat: Array) -> Array:
-    """Return the determinant of a small matrix by cofactor expansion (no pivoting: smooth, cheap to compile)."""
-    d = mat.shape[-1]
-    if d == 1:
-        return mat[..., 0, 0]
-    if d == 2:
-        return mat[..., 0, 0] * mat[..., 1, 1] - mat[..., 0, 1] * mat[..., 1, 0]
-    if d > 5:
-        return jnp.linalg.det(mat)
-    total = 0.0
-    for j in range(d):
-        minor = jnp.delete(jnp.delete(mat, 0, axis=-2), j, axis=-1)
-        total = total + (-1.0) ** j * mat[..., 0, j] * _determinant(minor)
-    return total
-
-
-def schur_cohn_inner(poly: Array) -> Array:
-    """Return the Schur-Cohn (Jury) inner matrix ``X - Y`` of size ``d - 1`` of a polynomial.
-
-    With ``a_k`` the coefficient of ``lambda^k``: ``X`` is upper-triangular Toeplitz with first row
-    ``a_d, a_{d-1}, ..., a_2`` and ``Y`` lower-anti-triangular Hankel with last row ``a_0, ..., a_{d-2}``.
-    Its determinant is ``prod_{i<j} (1 - lambda_i lambda_j)`` for a monic polynomial (the
-    classical result behind Jury's "inners" test; checked in the tests against the second compound).
-    """
-    d = poly.shape[-1] - 1
-    a = poly[..., ::-1]  # a[..., k] multiplies lambda^k
-    n = d - 1
-    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    x_idx = np.where(j >= i, d - (j - i), 0)
-    y_idx = np.where(i + j >= n - 1, i + j - (n - 1), 0)
-    x = jnp.where(j >= i, a[..., x_idx], 0.0)
-    y = jnp.where(i + j >= n - 1, a[..., y_idx], 0.0)
-    return x - y
-
-
-def neimark_sacker_margin(poly: Array) -> Array:
-    """Return ``det(I - J ^ J) = prod_{i<j} (1 - lambda_i lambda_j)`` of a monic polynomial.
-
-    Zero where two multipliers have product 1: a complex pair on the unit circle (Neimark-Sacker)
-    or a real reciprocal pair. Evaluated as the determinant of the Schur-Cohn inner matrix
-    (:func:`schur_cohn_inner`, size ``d - 1``): a polynomial in the coefficients, smooth everywhere.
-    """
-    d = poly.shape[-1] - 1
-    if d < 2:
-        return jnp.ones(poly.shape[:-1], poly.dtype)
-    return _determinant(schur_cohn_inner(poly))
-
-
-def stability_margins(poly: Array) -> Array:
-    """Return ``(fold, flip, neimark-sacker)`` margins, shape ``(..., 3)``; all > 0 where stable."""
-    return jnp.stack([fold_margin(poly), flip_margin(poly), neimark_sacker_margin(poly)], axis=-1)
-
-
-def critical_pair(roots: Array) -> tuple[Array, Array]:
-    """Return ``(q, product)`` of the pair of multipliers whose product is nearest 1.
-
-    ``q = lambda_i + lambda_j`` (real for a conjugate or a real pair): ``|q| < 2`` for a complex pair
-    on the unit circle, ``q = 2 cos(phi)`` with ``phi`` the pair's angle; ``|q| > 2`` for a real
-    reciprocal pair. Strong resonances: ``q = 2`` (1:1), ``-2`` (1:2), ``-1`` (1:3), ``0`` (1:4).
-    """
-    d = roots.shape[-1]
-    i, j = np.triu_indices(d, 1)
-    prod = roots[..., i] * roots[..., j]
-    best = jnp.argmin(jnp.abs(prod - 1.0), axis=-1)
-    q = jnp.take_along_axis(roots[..., i] + roots[..., j], best[..., None], -1)[..., 0]
-    return jnp.real(q), jnp.take_along_axis(prod, best[..., None], -1)[..., 0]
 
 
 def _arccos_arguments(model: str, n: int, m: int, point: Point):

@@ -57,13 +57,13 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from . import registry
 from .impact import rotational_impact
 from .newton import wrap_angle
 from .orbits import Orbit, _masked, rotational_orbit
-from .params import STANDARD_GRAVITY, State, as_array
+from .params import STANDARD_GRAVITY, TWO_PI, RotationalWedge, State, as_array
 from .reasons import Reason
 
-TWO_PI = 2.0 * np.pi
 
 # Codes of the exact model (see the module docstring): the core's own where it defines them.
 EDGE_OUT_OF_RANGE = getattr(Reason, "EDGE_OUT_OF_RANGE", Reason.NO_SOLUTION)
@@ -75,41 +75,33 @@ GRAZING = getattr(Reason, "GRAZING", Reason.NO_SOLUTION)
 MARCH_STEPS = 100
 
 
-class ExactWedge(NamedTuple):
-    """Parameters of the exact rotational wedge (same leaves as :class:`~wedgejax.params.RotationalWedge`).
+class ExactWedge(RotationalWedge):
+    """Parameters of the exact rotational wedge: the leaves of :class:`~wedgejax.params.RotationalWedge`.
 
     ``theta``: edge angle from the vertical at rest [rad]; ``e``: coefficient of restitution;
     ``amplitude``: rotation amplitude ``A`` [rad]; ``omega`` [rad/s]; ``g`` [m/s^2]; ``phi_right``,
     ``phi_left``: the offsets of (64) in the mirrored phase convention (the steady impact phases).
+    Only the map differs (the edges keep moving during the flight); the drive, the tied offsets,
+    the drawn edges and the conservation structure are the rotational wedge's.
     """
 
-    theta: Array
-    e: Array
-    amplitude: Array
-    omega: Array
-    g: Array
-    phi_right: Array
-    phi_left: Array
+    __slots__ = ()
 
-    # Plug-in hooks of the core (models.step_function, orbits.active_coordinates,
-    # multipliers._is_conservative): the map is driven, so the phase is a state coordinate.
-    active_coordinates = 4
-
-    @staticmethod
-    def step(state: State, params: ExactWedge, edge=0):
-        return exact_step(state, params, edge)
-
-    @staticmethod
-    def step_with_reason(state: State, params: ExactWedge, edge=0):
-        out = exact_step_parts(state, params, edge)
+    def step_with_reason(self, state: State, edge=0):
+        out = exact_step_parts(state, self, edge)
         bad = out.reason != Reason.OK
         masked = State(*(jnp.where(bad, jnp.nan, v) for v in out.state))
         return masked, jnp.where(bad, jnp.nan, out.time), out.reason
 
-    def conservative(self):
-        """Return ``(e == 1, False)``: elastic impacts conserve phase volume; no multiplier is forced to 1."""
-        elastic = jnp.asarray(self.e) == 1.0
-        return elastic, jnp.zeros_like(elastic)
+    def tied(self, state: State) -> ExactWedge:
+        """Return ``self``: the exact flight depends on the offsets, so tying them to an orbit is an
+        implicit equation, solved together with the orbit by :func:`exact_orbit` (``_newton_tied``)."""
+        del state
+        return self
+
+    def impact_angle(self, state: State, edge=0):
+        """Return ``theta - mu`` (64): the impacts happen on the moving edge at its true angle."""
+        return self.theta - self.mu(state.phase, jnp.asarray(edge))
 
 
 def edge_angle_range(params: ExactWedge):
@@ -427,7 +419,7 @@ def exact_step(state: State, params: ExactWedge, edge=0) -> tuple[State, Array]:
     the flight is inadmissible (:func:`exact_step_reason` says why). Differentiable: the impact time
     carries its implicit derivative.
     """
-    nxt, time, _ = ExactWedge.step_with_reason(state, params, edge)
+    nxt, time, _ = params.step_with_reason(state, edge)
     return nxt, time
 
 
@@ -642,128 +634,14 @@ def exact_orbit(n: int, m: int, theta, e, amplitude, omega=TWO_PI, g=STANDARD_GR
     return _masked(orbit.state, orbit.flight_times, orbit.params, reason)
 
 
-# ----------------------------------------------------------------------------------------
-# Stable amplitude intervals: the exact and the small-amplitude models side by side.
-# ----------------------------------------------------------------------------------------
+registry.register(registry.Family(
+    "exact", "the rotational wedge without the small-angle assumption (amplitude an angle)", exact_orbit,
+    amplitude_unit="rad"), replace=True)
 
-BATCH = 256  # points per compiled call of the interval scans (padded), so each model compiles once
-
-
-@functools.cache
-def _classifier(model: str, n: int, m: int):
-    from .family import analyse
-
-    def one(theta, e, amplitude):
-        a = analyse(model, n, m, theta, e, amplitude)
-        return a.stability, a.spectral_radius, a.reason, a.multipliers
-
-    return jax.jit(jax.vmap(one))
-
-
-def classify(model: str, n: int, m: int, theta, e, amplitude):
-    """Return ``(stability, spectral_radius, reason, multipliers)`` of many points, as NumPy arrays.
-
-    ``theta, e, amplitude`` broadcast together (radians). Evaluated in padded batches of
-    :data:`BATCH` points by one compiled, vmapped :func:`wedgejax.family.analyse` per model.
-    """
-    theta, e, amplitude = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (theta, e, amplitude)))
-    shape = theta.shape
-    flat = [x.ravel() for x in (theta, e, amplitude)]
-    size = flat[0].size
-    fn = _classifier(model, n, m)
-    parts = []
-    for start in range(0, max(size, 1), BATCH):
-        chunk = [x[start:start + BATCH] for x in flat]
-        pad = BATCH - chunk[0].size
-        chunk = [np.concatenate([x, np.full(pad, x[-1] if x.size else 0.5)]) for x in chunk]
-        out = fn(*(jnp.asarray(x) for x in chunk))
-        parts.append([np.asarray(o)[: BATCH - pad] for o in out])
-    out = [np.concatenate([p[i] for p in parts]) for i in range(4)]
-    return (out[0].reshape(shape), out[1].reshape(shape), out[2].reshape(shape),
-            out[3].reshape(shape + out[3].shape[1:]))
-
-
-class Interval(NamedTuple):
-    """A stable interval of amplitudes [rad] and the kind of boundary at each end.
-
-    Kinds: ``"existence"`` (no orbit on the other side: below the minimum amplitude (58), or an
-    edge out of range), ``"fold"`` (a real multiplier through +1), ``"flip"`` (through -1),
-    ``"neimark-sacker"`` (a complex pair through the unit circle), ``"scan"`` (the end of the scan).
-    """
-
-    lo: float
-    hi: float
-    lo_kind: str
-    hi_kind: str
-
-
-def _boundary_kind(other_stability, multipliers) -> str:
-    from .multipliers import Stability
-
-    if other_stability == Stability.NONE:
-        return "existence"
-    z = multipliers[np.argmax(np.abs(multipliers))]
-    if abs(z.imag) > 1e-6:
-        return "neimark-sacker"
-    return "fold" if z.real > 0 else "flip"
-
-
-def stable_amplitude_intervals(model: str, n: int, m: int, theta, e, *, a_max: float = np.deg2rad(30.0),
-                               samples: int = 200, bisections: int = 52) -> list:
-    """Return the stable amplitude intervals of the (n, m) orbit for each ``(theta, e)`` pair.
-
-    ``theta`` and ``e`` are 1-D arrays of equal length (radians). For each pair the amplitude runs
-    from the minimum amplitude ``A_min`` of (58) to ``a_max`` [rad], on a grid that is geometric in
-    ``A / A_min - 1`` (stable slivers lie just above ``A_min``) from 1e-9 on. Every change between
-    stable and not stable is bisected to rounding (``bisections`` halvings of a grid cell) and typed
-    from the multipliers on its stable side. Returns a list (one per pair) of :class:`Interval`.
-    Period-one orbits only (``n = 2m - 1``), where (58) gives ``A_min``.
-    """
-    from .multipliers import Stability
-    from .orbits import rotational_minimum_amplitude
-
-    if n != 2 * m - 1:
-        raise ValueError("stable_amplitude_intervals needs a period-one orbit (n = 2m - 1)")
-    theta, e = np.atleast_1d(np.asarray(theta, float)), np.atleast_1d(np.asarray(e, float))
-    a_min = np.asarray(rotational_minimum_amplitude(m, theta, e))
-    span = np.maximum(a_max / a_min - 1.0, 2e-9)
-    u = np.linspace(0.0, 1.0, samples - 1)
-    s = np.concatenate([np.zeros((theta.size, 1)), span[:, None] ** u * 1e-9 ** (1.0 - u)], axis=1)  # 0, 1e-9 ... span
-    amps = a_min[:, None] * (1.0 + s)
-    th, ee = np.broadcast_to(theta[:, None], amps.shape), np.broadcast_to(e[:, None], amps.shape)
-    cls, _, _, _ = classify(model, n, m, th, ee, amps)
-    stable = cls == Stability.STABLE
-
-    # Every change of "stable" between neighbours: bisect all of them together.
-    rows, cols = np.nonzero(stable[:, :-1] != stable[:, 1:])
-    lo, hi = amps[rows, cols].copy(), amps[rows, cols + 1].copy()
-    lo_stable = stable[rows, cols]
-    for _ in range(bisections):
-        mid = 0.5 * (lo + hi)
-        c, _, _, _ = classify(model, n, m, theta[rows], e[rows], mid)
-        same = (c == Stability.STABLE) == lo_stable
-        lo, hi = np.where(same, mid, lo), np.where(same, hi, mid)
-    # The stable side of each change, and the class on the other side.
-    inside = np.where(lo_stable, lo, hi)
-    outside = np.where(lo_stable, hi, lo)
-    c_in, _, _, z_in = classify(model, n, m, theta[rows], e[rows], inside)
-    c_out, _, _, _ = classify(model, n, m, theta[rows], e[rows], outside)
-
-    result = []
-    for p in range(theta.size):
-        ends = sorted((inside[j], bool(lo_stable[j]), _boundary_kind(c_out[j], z_in[j]))
-                      for j in np.flatnonzero(rows == p))
-        intervals, start = [], (amps[p, 0], "scan") if stable[p, 0] else None
-        for value, stable_below, kind in ends:
-            if not stable_below:
-                start = (value, kind)
-            elif start is not None:
-                intervals.append(Interval(float(start[0]), float(value), start[1], kind))
-                start = None
-        if start is not None:
-            intervals.append(Interval(float(start[0]), float(amps[p, -1]), start[1], "scan"))
-        result.append(intervals)
-    return result
+# The stable-interval search (exact and small-amplitude models side by side) lives in
+# :mod:`wedgejax.intervals`; its names stay importable from here for existing scripts.
+from .intervals import Interval, stable_amplitude_intervals  # noqa: E402
+from .intervals import classify_points as classify  # noqa: E402
 
 
 __all__ = [

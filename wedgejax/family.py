@@ -1,16 +1,18 @@
-"""One entry point for every orbit family: build the orbit of a named model and analyse it.
+"""One entry point for every orbit family: build the orbit of a named family and analyse it.
 
-``orbit_of(model, n, m, theta, e, amplitude, omega, g)`` dispatches to the closed forms of
-:mod:`wedgejax.orbits`; :func:`analyse` adds the multipliers and the stability class. Both are pure
-and traceable in ``theta, e, amplitude, omega, g`` (radians; ``model, n, m`` are static), so
-sweeps ``vmap`` them and boundary finders differentiate them.
+``orbit_of(model, n, m, theta, e, amplitude, omega, g)`` looks the family up in
+:mod:`wedgejax.registry` and builds its orbit (closed forms of :mod:`wedgejax.orbits`, or Newton for
+the exact model); :func:`analyse` adds the multipliers and the stability class. Both are pure and
+traceable in ``theta, e, amplitude, omega, g`` (radians, metres, seconds; ``model, n, m`` are
+static), so sweeps ``vmap`` them and boundary finders differentiate them.
 
-Models (the ``--model`` names of the command line):
+Families (the ``--model`` names of the command line; :func:`wedgejax.registry.names`):
 
 * ``rotational``: small-amplitude rotational wedge (Section V), amplitude in radians;
 * ``linear``: sinusoidal actuation along the edges' normals (Section IV), amplitude in metres;
-* ``square``: the cartoon square wedge of Fig. 5, i.e. ``linear`` at theta = 45 deg (theta ignored);
-* ``exact``: the rotational wedge without the small-angle assumption (:mod:`wedgejax.exact`).
+* ``square``: the cartoon square wedge of Fig. 5, i.e. ``linear`` at theta = 45 deg (theta unused);
+* ``exact``: the rotational wedge without the small-angle assumption (:mod:`wedgejax.exact`);
+* ``ball``: Holmes' bouncing ball (theta unused, amplitude in metres), period ``n`` drive periods.
 """
 
 from __future__ import annotations
@@ -20,46 +22,56 @@ from typing import NamedTuple
 import jax.numpy as jnp
 from jax import Array
 
+from . import registry
 from .multipliers import Multipliers, orbit_stability
-from .orbits import Orbit, linear_orbit, rotational_orbit, square_orbit
-from .params import STANDARD_GRAVITY, State
+from .orbits import Orbit
+from .params import STANDARD_GRAVITY, TWO_PI
 from .reasons import Reason
 
-MODELS = ("rotational", "linear", "square", "exact")
-AMPLITUDE_UNITS = {"rotational": "rad", "linear": "m", "square": "m", "exact": "rad"}
+#: The built-in family names (the registry may hold more: :func:`wedgejax.registry.names`).
+MODELS = tuple(registry.BUILTIN)
 
 
-def orbit_of(model: str, n: int, m: int, theta, e, amplitude, omega=2.0 * jnp.pi, g=STANDARD_GRAVITY) -> Orbit:
-    """Return the (n, m) orbit of ``model`` (see the module docstring for the names)."""
-    if model == "rotational":
-        return rotational_orbit(n, m, theta, e, amplitude, omega, g)
-    if model == "linear":
-        return linear_orbit(n, m, theta, e, amplitude, omega, g)
-    if model == "square":
-        return square_orbit(n, m, e, amplitude, omega, g, model="linear")
-    if model == "exact":
-        from .exact import exact_orbit  # issue 6: the rotational wedge without small-angle assumption
+def amplitude_units() -> dict[str, str]:
+    """Return ``{family name: package amplitude unit}`` for every registered family."""
+    return {name: registry.get(name).amplitude_unit for name in registry.names()}
 
-        return exact_orbit(n, m, theta, e, amplitude, omega, g)
-    raise ValueError(f"unknown model {model!r}; choose one of {', '.join(MODELS)}")
+
+def orbit_of(model: str, n: int, m: int, theta, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY) -> Orbit:
+    """Return the (n, m) orbit of the family ``model`` (see the module docstring for the names)."""
+    return registry.get(model).orbit(n, m, theta, e, amplitude, omega, g)
 
 
 class Analysis(NamedTuple):
-    """Everything known about one orbit at one parameter point (all arrays, vmappable)."""
+    """Everything known about one orbit at one parameter point (all arrays, vmappable).
+
+    ``exists``: bool, the orbit exists (``reason == OK``); ``reason``: :class:`~wedgejax.reasons.Reason`
+    code, why not; ``stability``: :class:`~wedgejax.multipliers.Stability` code (stable, marginal,
+    unstable, none); ``spectral_radius``: largest multiplier modulus (NaN without an orbit);
+    ``multipliers``: complex, shape ``(..., d)`` for the ``d`` active coordinates; ``state``: the
+    post-impact state at a right-edge impact (for the wedges ``V_r, |V_n|`` [m/s, scaled by (1)],
+    ``R`` [m], ``phase`` [rad]); ``flight_times``: ``(..., k)`` [s], right to left first; ``orbit``:
+    the :class:`~wedgejax.orbits.Orbit` (with the map's parameters); ``stability_detail``: the
+    :class:`~wedgejax.multipliers.Multipliers` (Schur-Cohn coefficients, characteristic polynomial).
+    """
 
     exists: Array
-    reason: Array  # Reason code
-    stability: Array  # Stability code
+    reason: Array
+    stability: Array
     spectral_radius: Array
-    multipliers: Array  # complex (..., d)
-    state: State
-    flight_times: Array  # (..., k) [s]
+    multipliers: Array
+    state: object
+    flight_times: Array
     orbit: Orbit
     stability_detail: Multipliers
 
 
-def analyse(model: str, n: int, m: int, theta, e, amplitude, omega=2.0 * jnp.pi, g=STANDARD_GRAVITY) -> Analysis:
-    """Return the orbit of ``model`` with its multipliers and stability class."""
+def analyse(model: str, n: int, m: int, theta, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY) -> Analysis:
+    """Return the (n, m) orbit of the family ``model`` with its multipliers and stability class.
+
+    ``theta`` [rad], ``e`` [1], ``amplitude`` [rad for rotational/exact, m for linear/square/ball],
+    ``omega`` [rad/s], ``g`` [m/s^2]; ``model, n, m`` static. See :class:`Analysis` for the fields.
+    """
     orbit = orbit_of(model, n, m, theta, e, amplitude, omega, g)
     mult = orbit_stability(orbit)
     reason = jnp.where(

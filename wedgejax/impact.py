@@ -9,25 +9,15 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jax import Array
 
-from .params import ConstantKick, EdgeLaw, ElasticCompensation, FixedEdges, Sinusoid
 
 
-def edge_velocity(law: EdgeLaw, phase: Array, edge: Array, vn_minus: Array, e: Array, theta: Array) -> Array:
-    """Return the scaled inward velocity ``s_dot`` of the edge hit, for each law of ``params``.
+def edge_velocity(law, phase: Array, edge: Array, vn_minus: Array, e: Array, theta: Array) -> Array:
+    """Return the scaled inward velocity ``s_dot`` of the edge hit under an edge law of :mod:`wedgejax.params`.
 
     ``edge`` is 0 for the right edge and 1 for the left one; ``phase`` is the mirrored drive
-    phase of :class:`wedgejax.params.State`.
+    phase of :class:`wedgejax.params.State`. Each law computes it itself (``law.velocity``).
     """
-    if isinstance(law, FixedEdges):
-        return jnp.zeros_like(vn_minus)
-    if isinstance(law, ElasticCompensation):
-        # Section III: this law makes a dissipative wedge behave as an elastic one.
-        return (1.0 - e) / (1.0 + e) * vn_minus
-    if isinstance(law, ConstantKick):
-        return jnp.where(edge == 0, law.right, law.left) + jnp.zeros_like(vn_minus)
-    if isinstance(law, Sinusoid):
-        return law.amplitude * law.omega * jnp.cos(phase) / jnp.sin(theta)
-    raise TypeError(f"unknown edge-velocity law {law!r}")
+    return law.velocity(phase, edge, vn_minus, e, theta)
 
 
 def normal_impact(vr_minus: Array, vn_minus: Array, s_dot: Array, e: Array) -> tuple[Array, Array]:

@@ -22,13 +22,9 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from .models import BallState
-from .orbits import active_coordinates
-from .params import STANDARD_GRAVITY, State
+from .params import STANDARD_GRAVITY, TWO_PI
 from .reasons import Reason
 from .simulate import _broadcast, _wrap_phase, perturbation_decay, step_with_reason
-
-TWO_PI = 2.0 * jnp.pi
 
 
 class Lyapunov(NamedTuple):
@@ -45,7 +41,7 @@ class Lyapunov(NamedTuple):
 
 def _active_mask(state, params, dtype):
     total = len(state)
-    d = total if isinstance(state, BallState) else active_coordinates(params)
+    d = params.active_coordinates
     return jnp.asarray([1.0] * d + [0.0] * (total - d), dtype)
 
 
@@ -60,7 +56,7 @@ def lyapunov_exponent(state, params, impacts: int, transient: int = 0, edge=0, k
     parameters; ``key`` seeds the initial tangent direction (a fixed one by default).
     """
     state, shape = _broadcast(state, params)
-    state = _wrap_phase(state)
+    state = _wrap_phase(state, params)
     cls = type(state)
     dtype = state[0].dtype
     mask = _active_mask(state, params, dtype)
@@ -81,7 +77,8 @@ def lyapunov_exponent(state, params, impacts: int, transient: int = 0, edge=0, k
         norm = jnp.linalg.norm(dv, axis=-1)
         total = total + jnp.where(j >= transient, jnp.log(norm), 0.0)
         v = dv / norm[..., None]
-        xn = xn.at[..., -1].set(jnp.mod(xn[..., -1], TWO_PI))  # the phase, as in simulate()
+        for i in params.angle_coordinates:  # the phase into [0, 2 pi), as in simulate()
+            xn = xn.at[..., i].set(jnp.mod(xn[..., i], TWO_PI))
         return (xn, v, total, reason, 1 - ed), None
 
     init = (state.vector(), v0, jnp.zeros(shape, dtype), jnp.zeros(shape, jnp.int32), jnp.asarray(edge, jnp.int32))
@@ -141,9 +138,9 @@ def _lyapunov_grid(model, n, m, theta, e, amplitude, omega, g, impacts, transien
             orbit = orbit_of(model, n, m, th, ee, a, w, gg)
             exists, code, cls, radius = orbit.exists, orbit.reason, jnp.int32(-1), jnp.nan
         x0 = orbit.state.vector()
-        d = active_coordinates(orbit.params)
-        direction = jnp.asarray([1.0, -0.5, 0.25, 0.75][:d] + [0.0] * (4 - d), x0.dtype)
-        start = State.from_vector(x0 + perturb * direction / jnp.linalg.norm(direction))
+        d = orbit.params.active_coordinates
+        direction = jnp.asarray([1.0, -0.5, 0.25, 0.75][:d] + [0.0] * (x0.shape[-1] - d), x0.dtype)
+        start = orbit.params.state_from_vector(x0 + perturb * direction / jnp.linalg.norm(direction))
         lyap = lyapunov_exponent(start, orbit.params, impacts, transient)
         reason = jnp.where(exists, lyap.reason, code)
         exponent = jnp.where(exists, lyap.exponent, jnp.nan)

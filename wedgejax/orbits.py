@@ -11,16 +11,20 @@ tests to be a fixed point of its map (:mod:`wedgejax.models`) to 1e-10.
 
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 from jax import Array
 
-from .flight import fly
+from . import registry
 from .newton import newton, wrap_angle
 from .params import (
     STANDARD_GRAVITY,
+    TWO_PI,
+    BallState,
+    BouncingBall,
     ConstantKick,
     ElasticCompensation,
     NormalWedge,
@@ -29,9 +33,8 @@ from .params import (
     State,
     as_array,
 )
+from .protocol import wrap_angles
 from .reasons import Reason, first_reason
-
-TWO_PI = 2.0 * jnp.pi
 
 
 class Orbit(NamedTuple):
@@ -59,7 +62,7 @@ class Orbit(NamedTuple):
 
 def _masked(state: State, times: Array, params, reason: Array) -> Orbit:
     bad = reason != Reason.OK
-    state = State(*(jnp.where(bad, jnp.nan, s) for s in state))
+    state = type(state)(*(jnp.where(bad, jnp.nan, s) for s in state))
     return Orbit(state, jnp.where(bad[..., None], jnp.nan, times), params, reason)
 
 
@@ -204,31 +207,50 @@ def _arccos_checked(c):
     return jnp.arccos(jnp.clip(c, -1.0, 1.0)), ok
 
 
-def linear_phases(st: Steady, theta, e, amplitude, omega):
+def _phase_arguments(kind: str, st: Steady, theta, e, amplitude, omega):
+    """Return the cosines ``(c_r, c_l)`` of the steady impact phases, (24) / (53): ``cos phi = c``."""
+    if kind == "rotational":
+        k = jnp.tan(theta) / ((1.0 + e) * st.r * amplitude * omega)
+    else:
+        k = jnp.sin(theta) / ((1.0 + e) * amplitude * omega)
+    return k * (st.vn_right - e * st.vn_left), k * (st.vn_left - e * st.vn_right)
+
+
+def _branch(kind: str, st: Steady, theta, e, amplitude, omega, advance):
+    from .amplitude_curve import branch_phases, tolerance
+
+    c_r, c_l = _phase_arguments(kind, st, theta, e, amplitude, omega)
+    # delta = omega dt_r + pi; ``advance`` = delta / pi (mod 2), exact where the caller knows rho.
+    advance = omega * st.dt_right / jnp.pi + 1.0 if advance is None else advance
+    phi_r, phi_l = branch_phases(c_r, c_l, jnp.sin(jnp.pi * advance), jnp.cos(jnp.pi * advance))
+    limit = 1.0 + tolerance(jnp.result_type(c_r))
+    return phi_r, phi_l, (jnp.abs(c_r) <= limit) & (jnp.abs(c_l) <= limit)
+
+
+def linear_phases(st: Steady, theta, e, amplitude, omega, advance=None):
     """Return the steady impact phases ``(phi_r, phi_l, ok)`` of the normal sinusoidal actuation.
 
     The edge hit must move at ``s_dot = (|V_n| - e |V_n^-|)/(1 + e)`` (24), and the sinusoid gives
-    ``s_dot = amplitude omega cos(phi) / sin(theta)``. The principal arccos branch is the one where
-    the edge decelerates at the impact (the stable branch of the bouncing ball).
+    ``s_dot = amplitude omega cos(phi) / sin(theta)``. ``ok``: both cosines are in [-1, 1]. The sign
+    of ``sin phi_r`` follows from the phase relation ``phi_l = phi_r + delta`` (``delta = omega dt_r
+    + pi``, or ``pi advance`` if given), and ``phi_l = phi_r + delta``
+    (:func:`wedgejax.amplitude_curve.branch_phases`): on the paper's branch away from its fold both are
+    the principal arccos (the edge decelerating at the impact, the stable branch of the bouncing
+    ball); past ``phi_r = 0`` the right phase is negative. Where ``sin delta = 0`` (period-one
+    orbits) the principal arccos is taken.
     """
-    k = jnp.sin(theta) / ((1.0 + e) * amplitude * omega)
-    phi_r, ok_r = _arccos_checked(k * (st.vn_right - e * st.vn_left))
-    phi_l, ok_l = _arccos_checked(k * (st.vn_left - e * st.vn_right))
-    return phi_r, phi_l, ok_r & ok_l
+    return _branch("linear", st, theta, e, amplitude, omega, advance)
 
 
-def rotational_phases(st: Steady, theta, e, amplitude, omega):
+def rotational_phases(st: Steady, theta, e, amplitude, omega, advance=None):
     """Return the steady impact phases ``(phi_r, phi_l, ok)`` of the rotational actuation, eq. (53).
 
     At the steady impact ``mu = 0`` and the edge's material point moves at ``R mu_dot / alpha``
     (scaled), with ``mu_dot = amplitude omega cos(phi)``; (53) is this with (48)-(51) inserted.
-    ``phi_l`` is in the mirrored convention (the paper's ``phi^l* + pi``).
+    ``phi_l`` is in the mirrored convention (the paper's ``phi^l* + pi``). Branches and ``ok`` as in
+    :func:`linear_phases`: (53)'s principal arccos only where both edges decelerate.
     """
-    alpha = jnp.tan(theta)
-    k = alpha / ((1.0 + e) * st.r * amplitude * omega)
-    phi_r, ok_r = _arccos_checked(k * (st.vn_right - e * st.vn_left))
-    phi_l, ok_l = _arccos_checked(k * (st.vn_left - e * st.vn_right))
-    return phi_r, phi_l, ok_r & ok_l
+    return _branch("rotational", st, theta, e, amplitude, omega, advance)
 
 
 def rotational_minimum_amplitude(m: int, theta, e):
@@ -247,80 +269,62 @@ def rotational_period_one_closed_form(m: int, theta, omega, g=STANDARD_GRAVITY) 
     return Steady(jnp.zeros_like(vn), vn, vn, r, dt, dt)
 
 
-def _phase_mismatch(m, st, phi_r, phi_l, omega):
-    # The left impact happens a flight dt_r after the right one, and mirroring adds pi: the
-    # phases must satisfy phi_l = phi_r + omega dt_r + pi (mod 2 pi). This is the relation that
-    # the paper writes as (52).
-    return wrap_angle(phi_l - phi_r - omega * st.dt_right - jnp.pi)
+def _phase_mismatch(kind, st, theta, e, amplitude, omega, phi_r, phi_l):
+    """Return the largest residual of the three orbit conditions on the phases (dimensionless).
+
+    The left impact happens a flight dt_r after the right one, and mirroring adds pi: the phases
+    must satisfy phi_l = phi_r + omega dt_r + pi (mod 2 pi), the relation that the paper writes as
+    (52); and each edge must supply its steady velocity, cos phi = c of (24) / (53).
+    """
+    c_r, c_l = _phase_arguments(kind, st, theta, e, amplitude, omega)
+    timing = jnp.abs(wrap_angle(phi_l - phi_r - omega * st.dt_right - jnp.pi))
+    return jnp.maximum(timing, jnp.maximum(jnp.abs(jnp.cos(phi_r) - c_r), jnp.abs(jnp.cos(phi_l) - c_l)))
 
 
-def _solve_rho(n, m, theta, e, amplitude, omega, g, phases, samples: int = 512):
-    """Solve the phase relation (52) for ``rho``: bracket on a grid, bisect, polish by Newton.
+def _solve_rho(kind, n, m, theta, e, amplitude, omega, g):
+    """Return ``(rho, found, above_fold)``: ``rho`` (44) of the default period-two orbit, from (52).
 
-    ``rho`` is kept where the (n, m) orbit keeps its identity: ``0 < rho < 2n/(2m-1)`` (44), and the
-    right-to-left flight strictly between ``(2m - 3)`` and ``(2m + 1)`` half periods, so that the root
-    is not the (n, m +/- 1) orbit in disguise (at ``(2m - 1) rho = 2m' - 1`` the families meet).
-    Where several roots remain the one nearest the square wedge's ``rho = 1`` is taken. The mismatch
-    is continued past the existence edge with a clipped arccos, so that a root next to the edge is
-    still bracketed; the caller rejects a root beyond it. The last Newton step runs through
+    ``A(rho)`` is explicit (:mod:`wedgejax.amplitude_curve`, eq. (ii) there), so the phase relation
+    (52) with (53) is solved as ``A(rho) = amplitude`` on the paper's branch: the piece of ``A(rho)``
+    from the pole ``rho = 1`` (where both principal phases tend to pi/2) down to its first turning
+    point, the fold. This continues the paper's principal-arccos branch through ``phi_r = 0``
+    (the right edge then accelerates at the impact) down to the fold ``A_fold``, below which the
+    orbit does not exist (``above_fold`` False). The branch keeps the orbit's identity: it lies in
+    ``2m - 2 < (2m - 1) rho < 2m``, inside ``(2m - 3, 2m + 1)`` and ``0 < rho < 2n/(2m - 1)``, so the
+    root is never the (n, m +/- 1) orbit in disguise. Other roots (coexisting orbits) are
+    :func:`wedgejax.amplitude_curve.all_period_two`. A tabulation of ``1/A(rho)`` that does not depend
+    on ``amplitude`` brackets the root, then a few safeguarded Newton steps run inside
     ``custom_root``, so ``rho`` is differentiable in the parameters.
     """
-    k = 2 * m - 1
-    lo_rho = max(0.0, 1.0 - 2.0 / k)
-    hi_rho = min(2.0 * n / k, 1.0 + 2.0 / k)
+    from .amplitude_curve import paper_branch_rho
 
-    def mismatch(rho):
-        st = steady_state(n, m, rho, theta, omega, g)
-        pr, pl, ok = phases(st, theta, e, amplitude, omega)
-        return _phase_mismatch(m, st, pr, pl, omega), ok
-
-    grid = jnp.linspace(lo_rho, hi_rho, samples + 2)[1:-1].astype(theta.dtype)
-    h, ok = jax.vmap(mismatch)(grid)
-    # A sign change between neighbours, at least one admissible, that is not a wrap-around jump.
-    change = (ok[:-1] | ok[1:]) & (jnp.sign(h[:-1]) != jnp.sign(h[1:])) & (jnp.abs(h[1:] - h[:-1]) < 1.0)
-    centre = 0.5 * (grid[:-1] + grid[1:])
-    # Prefer brackets inside the admissible range, then the one nearest rho = 1.
-    distance = jnp.where(change, jnp.abs(centre - 1.0) + jnp.where(ok[:-1] & ok[1:], 0.0, 10.0), jnp.inf)
-    i = jnp.argmin(distance)
-    found = jnp.isfinite(distance[i])
-
-    def bisect(_, bracket):
-        a, b, fa = bracket
-        c = 0.5 * (a + b)
-        fc, _ = mismatch(c)
-        left = jnp.sign(fc) == jnp.sign(fa)
-        return jnp.where(left, c, a), jnp.where(left, b, c), jnp.where(left, fc, fa)
-
-    lo, up, _ = jax.lax.fori_loop(0, 60, bisect, (grid[i], grid[i + 1], h[i]))
-    rho_b = 0.5 * (lo + up)
-    sol = newton(lambda x: mismatch(x[0])[0][None], jnp.stack([rho_b]), tol=1e-12)
-    # Next to the existence edge arccos' slope is unbounded and Newton may not settle; bisection
-    # has already found the root to rounding there.
-    rho = jnp.where(sol.converged, sol.x[0], rho_b)
-    return rho, found & (jnp.abs(mismatch(rho)[0]) < 1e-9), jnp.any(ok)
+    return paper_branch_rho(kind, n, m, theta, e, amplitude, omega, g)
 
 
 def _actuated_orbit(kind: str, n: int, m: int, theta, e, amplitude, omega, g, rho):
+    from .amplitude_curve import tolerance
+
     theta, e, amplitude, omega, g = map(as_array, (theta, e, amplitude, omega, g))
     phases = linear_phases if kind == "linear" else rotational_phases
     period_one = n == 2 * m - 1
     rho_solved = reachable = jnp.asarray(True)
     if rho is None and not period_one:
-        rho, rho_solved, reachable = _solve_rho(n, m, theta, e, amplitude, omega, g, phases)
+        rho, rho_solved, reachable = _solve_rho(kind, n, m, theta, e, amplitude, omega, g)
     elif rho is None:
         rho = jnp.ones_like(theta)
     rho = as_array(rho)
     st = steady_state(n, m, rho, theta, omega, g)
-    phi_r, phi_l, ok = phases(st, theta, e, amplitude, omega)
-    mismatch = jnp.abs(_phase_mismatch(m, st, phi_r, phi_l, omega))
+    # delta / pi = (2m - 1)(rho - 1) (mod 2), exact next to the pole rho = 1.
+    phi_r, phi_l, ok = phases(st, theta, e, amplitude, omega, advance=(2 * m - 1) * (rho - 1.0))
+    mismatch = _phase_mismatch(kind, st, theta, e, amplitude, omega, phi_r, phi_l)
     reason = first_reason(
-        # No rho at which both edges can supply the steady velocities: the amplitude is too small.
+        # Below the fold of A(rho) on the paper's branch: the amplitude is too small.
         (~rho_solved & ~reachable, Reason.BELOW_MINIMUM_AMPLITUDE),
         (~rho_solved | ~(rho > 0.0) | ~(rho < 2 * n / (2 * m - 1)), Reason.NO_SOLUTION),
         (~ok, Reason.BELOW_MINIMUM_AMPLITUDE),
         ((st.dt_right <= 0.0) | (st.dt_left <= 0.0), Reason.NONPOSITIVE_FLIGHT_TIME),
         (st.r <= 0.0, Reason.NONPOSITIVE_POSITION),
-        (mismatch > 1e-9, Reason.NO_SOLUTION),
+        (~(mismatch <= tolerance(mismatch.dtype)), Reason.NO_SOLUTION),
     )
     state = State(st.vr, st.vn_right, st.r, phi_r)
     times = jnp.stack([st.dt_right], -1) if period_one else jnp.stack([st.dt_right, st.dt_left], -1)
@@ -366,9 +370,6 @@ def ball_orbit(n: int, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY) -> Orbit:
     velocity, ``(1 - e) v* = (1 + e) A omega cos(phi*)``. The stable branch has the table decelerating
     (``sin(phi*) > 0``). Exists for ``A omega^2 / g >= n pi (1 - e)/(1 + e)``, the left side of (43).
     """
-    from .models import BallState
-    from .params import BouncingBall
-
     e, amplitude, omega, g = map(as_array, (e, amplitude, omega, g))
     v = n * jnp.pi * g / omega
     phi, ok = _arccos_checked((1.0 - e) * v / ((1.0 + e) * amplitude * omega))
@@ -385,72 +386,99 @@ def ball_orbit(n: int, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY) -> Orbit:
 
 
 def active_coordinates(params) -> int:
-    """Return the number of state coordinates the map depends on (3 for autonomous laws, else 4).
+    """Return the number of state coordinates the map of ``params`` depends on (the protocol's attribute).
 
-    Other models declare it as the attribute ``active_coordinates``.
+    3 for the autonomous edge laws (the phase is inert), 4 for driven wedges, 2 for the ball.
     """
-    if hasattr(params, "active_coordinates"):
-        return params.active_coordinates
-    if isinstance(params, NormalWedge) and params.law.autonomous:
-        return 3
-    return 4
-
-
-def _tied_params(params, state: State):
-    """Return rotational parameters whose drive offsets (64) put ``mu = 0`` at the orbit's impacts."""
-    if not isinstance(params, RotationalWedge):
-        return params
-    alpha = jnp.tan(params.theta)
-    first = fly(state.vr, state.vn, state.r, alpha, params.g)
-    phi_left = state.phase + params.omega * first.time + jnp.pi
-    return params._replace(phi_right=state.phase, phi_left=phi_left)
+    return params.active_coordinates
 
 
 def orbit_residual(x: Array, params, k: int, tie_offsets: bool = True) -> Array:
-    """Return ``P^k(x) - x`` on the active coordinates, with the phase difference wrapped.
+    """Return ``P^k(x) - x`` on the active coordinates, with the angle differences wrapped.
 
     ``P^k`` is the ``k``-impact return map starting on the right edge. With ``tie_offsets`` the
-    rotational drive offsets follow the candidate orbit (so that ``mu = 0`` at its impacts).
+    drive follows the candidate orbit (``params.tied``: for the rotational wedge the offsets of (64)
+    put ``mu = 0`` at its impacts).
     """
     from .models import iterate
 
-    d = active_coordinates(params)
-    state = State.from_vector(x)
-    p = _tied_params(params, state) if tie_offsets else params
+    d = params.active_coordinates
+    state = params.state_from_vector(x)
+    p = params.tied(state) if tie_offsets else params
     nxt, _ = iterate(state, p, k)
-    diff = nxt.vector() - x
-    diff = diff.at[3].set(wrap_angle(diff[3]))
-    return diff[:d]
+    return wrap_angles(params, nxt.vector() - x)[:d]
 
 
-def find_orbit(params, seed: State, k: int, tie_offsets: bool = True, tol: float = 1e-11) -> Orbit:
+def find_orbit(params, seed, k: int, tie_offsets: bool = True, tol: float | None = None) -> Orbit:
     """Return the period-``k`` orbit of ``params`` nearest ``seed``, found by Newton on the map.
 
-    Use it where no closed form exists (e.g. the period-two orbits of the non-square rotational
-    wedge, Fig. 11). Differentiable through the solution (implicit function theorem). Where Newton
-    does not converge, the orbit's reason is ``NOT_CONVERGED`` and its numbers are NaN.
+    Works for any :class:`~wedgejax.protocol.Model` (a user's map too): ``seed`` is a state of
+    ``params.state_type``. Use it where no closed form exists (e.g. the period-two orbits of the
+    exact wedge). Differentiable through the solution (implicit function theorem). Where Newton
+    does not converge, the orbit's reason is ``NOT_CONVERGED`` and its numbers are NaN. ``tol`` is
+    the relative residual (default :func:`default_tolerance` of the dtype: 1e-11 in float64, 1.2e-5 in float32).
     The elastic wedge's orbits come in one-parameter families (a multiplier 1), where the
     Jacobian of the residual is singular: use the closed forms there.
     """
     from .models import iterate
 
-    d = active_coordinates(params)
+    d = params.active_coordinates
     x0 = seed.vector()
+    tol = default_tolerance(x0.dtype) if tol is None else tol
     tail = x0[d:]
 
     def residual(y):
         return orbit_residual(jnp.concatenate([y, tail]), params, k, tie_offsets)
 
     sol = newton(residual, x0[:d], tol=tol)
-    state = State.from_vector(jnp.concatenate([sol.x, tail]))
-    state = state._replace(phase=wrap_angle(state.phase)) if d == 4 else state
-    p = _tied_params(params, state) if tie_offsets else params
+    x = jnp.concatenate([sol.x, tail])
+    x = wrap_angles(params, x) if d == x.shape[-1] else x
+    state = params.state_from_vector(x)
+    p = params.tied(state) if tie_offsets else params
     _, times = iterate(state, p, k)
     reason = first_reason(
         (~sol.converged, Reason.NOT_CONVERGED),
         (jnp.any(~(times > 0.0)), Reason.NONPOSITIVE_FLIGHT_TIME),
     )
     return _masked(state, times, p, reason)
+
+
+def default_tolerance(dtype) -> float:
+    """Return the Newton tolerance for ``dtype``: 1e-11 in float64, ``100 eps`` = 1.2e-5 in float32.
+
+    Fixed tolerances such as 1e-11 cannot be met in float32 (eps 1.2e-7), where every orbit would
+    then silently not exist; scaling with the dtype keeps answers float32-accurate instead.
+    """
+    return max(1e-11, float(100.0 * jnp.finfo(dtype).eps))
+
+
+# ----------------------------------------------------------------------------------------
+# The orbit families of this module, by their command-line names (:mod:`wedgejax.registry`).
+# ----------------------------------------------------------------------------------------
+
+
+def _square_family_orbit(n, m, theta, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY):
+    del theta  # the square wedge is theta = 45 deg
+    return square_orbit(n, m, e, amplitude, omega, g, model="linear")
+
+
+def _ball_family_orbit(n, m, theta, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY):
+    del m, theta  # one impact every n drive periods; no wedge
+    return ball_orbit(n, e, amplitude, omega, g)
+
+
+registry.register(registry.Family(
+    "rotational", "small-amplitude rotational wedge (Section V; amplitude an angle)", rotational_orbit,
+    amplitude_unit="rad"), replace=True)
+registry.register(registry.Family(
+    "linear", "edges vibrating along their normals (Section IV; amplitude in metres)", linear_orbit,
+    amplitude_unit="m"), replace=True)
+registry.register(registry.Family(
+    "square", "the cartoon square wedge of Fig. 5 (linear at theta = 45 deg)", _square_family_orbit,
+    amplitude_unit="m", uses_theta=False, fixed_theta=math.pi / 4), replace=True)
+registry.register(registry.Family(
+    "ball", "Holmes' ball on a vibrating table (the model of (43); amplitude in metres)", _ball_family_orbit,
+    amplitude_unit="m", uses_theta=False, indices="ball"), replace=True)
 
 
 __all__ = [
@@ -474,4 +502,5 @@ __all__ = [
     "active_coordinates",
     "orbit_residual",
     "find_orbit",
+    "default_tolerance",
 ]

@@ -35,14 +35,11 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from .models import BallState, step_function
 from .models import step_with_reason as models_step_with_reason
-from .newton import wrap_angle
-from .orbits import Orbit, active_coordinates
-from .params import NormalWedge, RotationalWedge, Sinusoid, State
+from .orbits import Orbit
+from .params import TWO_PI, State
+from .protocol import wrap_angles
 from .reasons import Reason
-
-TWO_PI = 2.0 * jnp.pi
 
 
 class Simulation(NamedTuple):
@@ -102,13 +99,17 @@ def step_with_reason(state, params, edge):
     return nxt, dt, _checked(state, nxt, dt, code)
 
 
-def _wrap_phase(state):
-    return state._replace(phase=jnp.mod(state.phase, TWO_PI))
+def _wrap_phase(state, params):
+    """Return ``state`` with the model's angle coordinates (the drive phase) wrapped into ``[0, 2 pi)``."""
+    leaves = list(state)
+    for i in params.angle_coordinates:
+        leaves[i] = jnp.mod(leaves[i], TWO_PI)
+    return type(state)(*leaves)
 
 
 def _scan(state, params, impacts: int, edge, keep: bool):
     state, shape = _broadcast(state, params)
-    state = _wrap_phase(state)
+    state = _wrap_phase(state, params)
     edge = jnp.asarray(edge, jnp.int32)
     zero = jnp.zeros(shape, state[0].dtype)
     ok = jnp.zeros(shape, jnp.int32)
@@ -117,7 +118,7 @@ def _scan(state, params, impacts: int, edge, keep: bool):
         s, t, reason, ed = carry
         nxt, dt, code = step_with_reason(s, params, ed)
         reason = jnp.where(reason != Reason.OK, reason, code)
-        nxt = _wrap_phase(nxt)
+        nxt = _wrap_phase(nxt, params)
         t = t + dt
         hit = 1 - ed
         out = (nxt, t, dt, reason, hit) if keep else None
@@ -136,7 +137,7 @@ def simulate(state, params, impacts: int, edge=0) -> Simulation:
     """Return :class:`Simulation`: ``impacts`` iterations of the map of ``params`` from ``state``.
 
     ``state`` is a post-impact :class:`~wedgejax.params.State` (or
-    :class:`~wedgejax.models.BallState`) produced by an impact on ``edge`` (0 right, 1 left); the
+    :class:`~wedgejax.params.BallState`) produced by an impact on ``edge`` (0 right, 1 left); the
     next impact is on the other edge (eq. (3) applied ``impacts`` times, with (59) for the
     rotational wedge). State and parameter leaves may carry any broadcastable batch shape ``(...)``;
     outputs have shape ``(..., impacts)``. Nothing raises: an inadmissible flight gives NaN states
@@ -159,13 +160,14 @@ def final_state(state, params, impacts: int, edge=0):
 
 
 @jax.jit
-def prepend(start, sim: Simulation, edge=0) -> tuple[Any, Array, Array]:
+def prepend(start, sim: Simulation, edge=0, params=None) -> tuple[Any, Array, Array]:
     """Return ``(states, times, edges)`` with the start as impact 0 (time 0) before the simulated ones.
 
-    Convenient for plotting: flight ``j`` leaves from ``states[..., j]`` at ``times[..., j]``.
+    Convenient for plotting: flight ``j`` leaves from ``states[..., j]`` at ``times[..., j]``. With the
+    model's ``params`` the start's angles are wrapped as :func:`simulate` wraps the others.
     """
     start, _ = _broadcast(start, ())
-    start = _wrap_phase(start)
+    start = start if params is None else _wrap_phase(start, params)
     batch = sim.times.shape[:-1]
     states = type(start)(*(jnp.concatenate([jnp.broadcast_to(a, batch)[..., None], b], -1)
                            for a, b in zip(start, sim.states)))
@@ -185,36 +187,33 @@ def orbit_cycle(orbit: Orbit):
     Entry ``j`` is the state after ``j`` impacts from ``orbit.state`` (a right-edge impact), with the
     phase wrapped into ``[0, 2 pi)`` as in :func:`simulate`.
     """
-    step = step_function(orbit.params)
-    s = _wrap_phase(orbit.state)
+    s = _wrap_phase(orbit.state, orbit.params)
     states = [s]
     for j in range(1, orbit.period):
-        s, _ = step(s, orbit.params, (j - 1) % 2)
-        states.append(_wrap_phase(s))
+        s, _, _ = orbit.params.step_with_reason(s, (j - 1) % 2)
+        states.append(_wrap_phase(s, orbit.params))
     return type(s)(*(jnp.stack(leaf, -1) for leaf in zip(*states)))
 
 
 def scaled_difference(a, b, params, scale):
     """Return the componentwise difference ``a - b`` of two states, made dimensionless.
 
-    Velocities are divided by ``scale[0]`` [m/s], positions by ``scale[1]`` [m]; the phase difference
-    is wrapped into ``(-pi, pi]`` and kept in radians. Coordinates the map does not depend on (the
-    phase of an autonomous edge law) are dropped. Shape ``(..., d)``.
+    Each active coordinate is divided by its entry of ``scale`` (:func:`orbit_scale`: velocities by
+    ``|V_n|`` [m/s], positions by ``R`` [m]); angle differences (the phase) are wrapped into
+    ``(-pi, pi]`` and kept in radians. Coordinates the map does not depend on (the phase of an
+    autonomous edge law) are dropped. Shape ``(..., d)``.
     """
-    if isinstance(a, BallState):
-        return jnp.stack([(a.v - b.v) / scale[0], wrap_angle(a.phase - b.phase)], -1)
-    d = active_coordinates(params)
-    parts = [(a.vr - b.vr) / scale[0], (a.vn - b.vn) / scale[0], (a.r - b.r) / scale[1],
-             wrap_angle(a.phase - b.phase)]
-    return jnp.stack(parts[:d], -1)
+    d = params.active_coordinates
+    diff = wrap_angles(params, a.vector() - b.vector())[..., :d]
+    return diff / jnp.stack(jnp.broadcast_arrays(*scale), -1)
 
 
 def orbit_scale(orbit: Orbit):
-    """Return ``(velocity, length)`` scales of an orbit: ``|V_n|`` [m/s] and ``R`` [m] (ball: ``v``, ``v^2/g``)."""
-    if isinstance(orbit.state, BallState):
-        v = jnp.abs(orbit.state.v)
-        return v, v**2 / orbit.params.g
-    return jnp.abs(orbit.state.vn), jnp.abs(orbit.state.r)
+    """Return one scale per active coordinate of the orbit (the protocol's ``state_scale``).
+
+    Wedges: ``(|V_n|, |V_n|, R, 1)`` [m/s, m/s, m, rad]; the ball: ``(|v|, 1)``; a user's map: ones.
+    """
+    return orbit.params.state_scale(orbit.state)
 
 
 @functools.partial(jax.jit, static_argnames=("offset",))
@@ -277,12 +276,10 @@ def impact_angle(state: State, params, edge=0):
 
     None for every model whose impacts happen on the fixed edge (the small-amplitude assumption of
     Fig. 6 keeps the rotational model's impact at angle ``theta``); ``theta - mu`` for the exact
-    rotational wedge (:mod:`wedgejax.exact`), ``mu`` from (64).
+    rotational wedge (:mod:`wedgejax.exact`), ``mu`` from (64). The model says which
+    (``params.impact_angle``).
     """
-    if type(params).__name__ != "ExactWedge":
-        return None
-    phi = jnp.where(jnp.asarray(edge) == 0, params.phi_right, params.phi_left)
-    return params.theta - params.amplitude * (jnp.sin(state.phase) - jnp.sin(phi))
+    return params.impact_angle(state, edge)
 
 
 def flight_position(state: State, theta, g, edge, elapsed, angle=None) -> Array:
@@ -315,19 +312,9 @@ def drive_time(start: State, params, edge=0) -> Array:
     The mirrored phase is ``omega t`` on the right edge and ``omega t + pi`` on the left one
     (:class:`~wedgejax.params.State`); autonomous laws have no drive clock and give 0.
     """
-    omega = _omega(params)
+    omega = jnp.asarray(params.drive_omega)
     phase = jnp.mod(start.phase - jnp.pi * jnp.asarray(edge), TWO_PI)
     return jnp.where(omega > 0.0, phase / jnp.where(omega > 0.0, omega, 1.0), 0.0)
-
-
-def _omega(params):
-    if isinstance(params, RotationalWedge):
-        return params.omega
-    if isinstance(params, NormalWedge) and isinstance(params.law, Sinusoid):
-        return params.law.omega
-    if hasattr(params, "omega"):
-        return params.omega
-    return jnp.asarray(0.0)
 
 
 @jax.jit
@@ -341,22 +328,11 @@ def edge_segments(params, t, length) -> Array:
     turn in the same sense). Linear law: each edge translated along its inward normal by
     ``A sin(omega t)`` (``A sin(omega t + pi)`` on the left). Other laws: the fixed edges.
     """
-    theta = params.theta
     t = jnp.asarray(t)
-    phase_r = _omega(params) * t
+    phase_r = params.drive_omega * t
     phase_l = phase_r + jnp.pi  # the mirrored phase of the left edge
-    zero = jnp.zeros(jnp.broadcast_shapes(jnp.shape(t), jnp.shape(theta)))
-    if isinstance(params, RotationalWedge) or type(params).__name__ == "ExactWedge":
-        ang_r = theta - params.amplitude * (jnp.sin(phase_r) - jnp.sin(params.phi_right)) + zero
-        ang_l = theta - params.amplitude * (jnp.sin(phase_l) - jnp.sin(params.phi_left)) + zero
-        shift_r = shift_l = zero
-    else:
-        ang_r = ang_l = theta + zero
-        if isinstance(params, NormalWedge) and isinstance(params.law, Sinusoid):
-            shift_r = params.law.amplitude * jnp.sin(phase_r) + zero
-            shift_l = params.law.amplitude * jnp.sin(phase_l) + zero
-        else:
-            shift_r = shift_l = zero
+    ang_r, shift_r = params.edge_pose(phase_r, 0)
+    ang_l, shift_l = params.edge_pose(phase_l, 1)
 
     def segment(angle, shift, sign):
         u = jnp.stack([sign * jnp.sin(angle), jnp.cos(angle)], -1)
@@ -378,7 +354,7 @@ def _state_vector_info(orbit: Orbit):
     """Return ``(x0, d, cls)``: the orbit's state vector, its number of active coordinates, its type."""
     cls = type(orbit.state)
     x0 = orbit.state.vector()
-    d = x0.shape[-1] if cls is BallState else active_coordinates(orbit.params)
+    d = orbit.params.active_coordinates
     return x0, d, cls
 
 
@@ -404,11 +380,11 @@ def decay_distances(orbit: Orbit, size=1e-7, periods: int = 60, key=None, direct
     params, k = orbit.params, orbit.period
     x0, d, cls = _state_vector_info(orbit)
     starts = x0 + size * _directions(key, directions, d, x0.shape[-1], x0.dtype)
-    unit = (jnp.ones(()), jnp.ones(()))
+    unit = (jnp.ones((), x0.dtype),) * d  # state units: no scaling
 
     def body(x, _):
         s, _ = iterate(cls.from_vector(x), params, k)
-        s = _wrap_phase(s)
+        s = _wrap_phase(s, params)
         dist = jnp.linalg.norm(scaled_difference(s, orbit.state, params, unit), axis=-1)
         return s.vector(), dist
 
@@ -456,7 +432,7 @@ def decay_growth(orbit: Orbit, size=1e-7, periods: int = 60, key=None, direction
     x0, d, cls = _state_vector_info(orbit)
     total = x0.shape[-1]
     deltas = size * _directions(key, directions, d, total, x0.dtype)
-    unit = (jnp.ones(()), jnp.ones(()))
+    unit = (jnp.ones((), x0.dtype),) * d  # state units: no scaling
 
     def body(delta, _):
         s, _ = iterate(cls.from_vector(x0 + delta), params, k)
