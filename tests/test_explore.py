@@ -312,6 +312,21 @@ def test_worker_thread_gives_the_same_atlas(explorer):
         threaded.close()
 
 
+def test_the_orbit_selector_switches_the_family(explorer):
+    from wedgejax.orbits import rotational_minimum_amplitude
+
+    labels = [t.get_text() for t in explorer.orbit_radio.labels]
+    explorer.orbit_radio.set_active(labels.index("(3, 2)"))  # what a click on the label does
+    a = explorer.atlas
+    assert (a.view.n, a.view.m) == (3, 2) and explorer.orbit.point["n"] == 3
+    # The (3, 2) period-one orbit exists above its own minimum amplitude (58), with m = 2.
+    a_min = np.rad2deg(np.asarray(rotational_minimum_amplitude(2, a.theta[:, None] * DEG, a.view.e)))
+    clear = np.abs(a.amplitude[None, :] - a_min) > 1e-9 * a_min
+    assert np.array_equal(a.exists[clear], (a.amplitude[None, :] >= a_min)[clear])
+    explorer.orbit_radio.set_active(labels.index("(1, 1)"))
+    assert (explorer.atlas.view.n, explorer.atlas.view.m) == (1, 1) and explorer.atlas.run["compile_seconds"] == 0
+
+
 def test_snapshot_verb_writes_the_opening_view(tmp_path, capsys):
     from wedgejax import cli_explore
     from wedgejax.cli import UserError
@@ -324,7 +339,8 @@ def test_snapshot_verb_writes_the_opening_view(tmp_path, capsys):
     assert args.func(args) == 0
     assert "wrote" in capsys.readouterr().out
     assert matplotlib.image.imread(out).shape[1] > 600
-    for bad in (["--theta", "0:60"], ["--e", "2"], ["--resolution", "1"], ["--n", "1", "--m", "2"]):
+    for bad in (["--theta", "0:60"], ["--e", "2"], ["--resolution", "1"], ["--n", "1", "--m", "2"],
+                ["--model", "ball"], ["--observations", "30:8:7"]):
         args = parser.parse_args(["explore", *bad, "--snapshot", str(out)])
         with pytest.raises(UserError):
             args.func(args)

@@ -45,11 +45,10 @@ def _resolution(text: str) -> tuple[int, int]:
 
 def _arguments(args) -> dict:
     """Return the Explorer's keyword arguments from the command line; UserError on bad input."""
-    from .explore import DEFAULT_WINDOWS, amplitude_unit, read_observations
-    from .family import MODELS
+    from .explore import DEFAULT_WINDOWS, WEDGE_MODELS, amplitude_unit, read_observations
 
-    if args.model not in MODELS:
-        raise UserError(f"unknown model {args.model!r}; choose one of: {', '.join(MODELS)}")
+    if args.model not in WEDGE_MODELS:
+        raise UserError(f"unknown model {args.model!r}; the explorer draws the wedges {', '.join(WEDGE_MODELS)}")
     if args.n < 1 or not 1 <= args.m <= args.n:
         raise UserError(f"orbit (n, m) = ({args.n}, {args.m}): need n >= 1 and 1 <= m <= n")
     try:

@@ -42,6 +42,8 @@ BOUNDARY_COLOURS = {"fold": "#1f4fd1", "flip": "#d62728", "neimark-sacker": "#9b
                     "other": "#ff7f0e"}
 BOUNDARY_NAMES = {"fold": "fold (+1)", "flip": "flip (−1)", "neimark-sacker": "Neimark–Sacker",
                   "existence": "existence", "other": "untyped"}
+# The wedge billiards of wedgejax.family (the bouncing ball has no wedge to draw).
+WEDGE_MODELS = ("rotational", "linear", "square", "exact")
 ORBITS = ((1, 1), (3, 2), (5, 3), (2, 1), (3, 1))
 DEFAULT_WINDOWS = {"deg": ((5.0, 60.0), (0.1, 45.0)), "m": ((5.0, 60.0), (0.001, 1.0))}
 THETA_LIMITS = (0.05, 89.95)  # deg: the open interval (0, 90) of the wedge
@@ -576,11 +578,10 @@ class Explorer:
     def __init__(self, model: str = "rotational", n: int = 1, m: int = 1, e: float = 0.5, theta=None,
                  amplitude=None, resolution=160, observations=None, point=None, omega: float = 2.0 * math.pi,
                  g: float = 9.81, threaded: bool | None = None, export_dir=".", fig=None):
-        from .family import MODELS
         from .params import check_orbit_indices, check_restitution
 
-        if model not in MODELS:
-            raise ValueError(f"unknown model {model!r}; choose one of: {', '.join(MODELS)}")
+        if model not in WEDGE_MODELS:
+            raise ValueError(f"unknown model {model!r}; the explorer draws the wedges {', '.join(WEDGE_MODELS)}")
         check_orbit_indices(n, m)
         check_restitution(e)
         res = (int(resolution), int(resolution)) if np.ndim(resolution) == 0 else tuple(int(r) for r in resolution)
@@ -663,15 +664,13 @@ class Explorer:
     def _build_controls(self) -> None:
         from matplotlib.widgets import Button, RadioButtons, Slider
 
-        from .family import MODELS
-
         fig, view = self.fig, self.view
         self.ax_slider = fig.add_axes((0.09, 0.155, 0.28, 0.03))
         self.slider = Slider(self.ax_slider, r"$e$", 0.0, 1.0, valinit=view.e, valstep=0.01)
         self.slider.on_changed(self._on_e)
         self.ax_model = fig.add_axes((0.43, 0.025, 0.085, 0.17))
         self.ax_model.set_title("model", fontsize=8)
-        self.model_radio = RadioButtons(self.ax_model, MODELS, active=MODELS.index(view.model))
+        self.model_radio = RadioButtons(self.ax_model, WEDGE_MODELS, active=WEDGE_MODELS.index(view.model))
         self.model_radio.on_clicked(self._on_model)
         orbits = list(ORBITS) if (view.n, view.m) in ORBITS else [(view.n, view.m), *ORBITS]
         self.orbit_choices = orbits
