@@ -588,7 +588,8 @@ class Explorer:
         if len(res) != 2 or min(res) < 2:
             raise ValueError(f"resolution {resolution}: need at least 2 points per axis")
         default_theta, default_amp = DEFAULT_WINDOWS[amplitude_unit(model)]
-        theta, amplitude = clamp_window(model, theta or default_theta, amplitude or default_amp)
+        theta, amplitude = clamp_window(model, default_theta if theta is None else theta,
+                                        default_amp if amplitude is None else amplitude)
         self.view = View(model, int(n), int(m), float(e), theta, amplitude, res, float(omega), float(g))
         self.home = (theta, amplitude)
         self.observations = None if observations is None else (
