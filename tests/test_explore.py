@@ -288,6 +288,8 @@ def test_worker_thread_gives_the_same_atlas(explorer):
     threaded = ex.Explorer("rotational", 1, 1, view.e, theta=view.theta, amplitude=view.amplitude, resolution=RES,
                            point=(43.0, 15.0), threaded=True)
     try:
+        # The window opens at once, saying what it computes; results arrive when the GUI polls.
+        assert threaded.atlas is None and threaded.busy.get_visible()
         threaded.wait()
         assert threaded.jobs.pool is not None
         assert np.array_equal(threaded.atlas.stability, explorer.atlas.stability)

@@ -607,7 +607,7 @@ class Explorer:
         self._following = False
         self._fig = fig
         self._build(threaded)
-        self.refresh(wait=True)
+        self.refresh(wait=not self.threaded)  # with the worker, the window opens at once and shows progress
 
     # ---- building ------------------------------------------------------------------------
 
