@@ -92,10 +92,13 @@ def boundary_report(model: str, n: int, m: int, param: str, lo: float, hi: float
         "evaluations": rep.evaluations,
     }
     if model == "rotational" and n == 2 * m - 1 and param == "amplitude":
+        import jax
+
         from ..orbits import rotational_minimum_amplitude
 
-        out["minimum_amplitude_deg"] = float(np.rad2deg(rotational_minimum_amplitude(
-            m, np.deg2rad(fixed["theta"]), fixed["e"])))
+        # One compiled call (cached across runs) instead of a compilation per operation.
+        floor = jax.jit(rotational_minimum_amplitude, static_argnums=0)(m, np.deg2rad(fixed["theta"]), fixed["e"])
+        out["minimum_amplitude_deg"] = float(np.rad2deg(floor))
     return out
 
 

@@ -134,13 +134,26 @@ def add_start_arguments(p) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the random perturbation direction (with --perturb)")
 
 
-def _run(args) -> int:
-    import jax
-    import jax.numpy as jnp
-    import numpy as np
-
+def _trajectory(start, orbit, impacts: int):
+    """Return the simulation and everything printed about it, as one compiled program (one compilation,
+    cached across runs, instead of one per operation)."""
     from .. import simulate as sm
     from ..multipliers import orbit_stability
+
+    sim = sm.simulate(start, orbit.params, impacts)
+    states, times, edges = sm.prepend(start, sim)
+    dist = sm.distance_to_orbit(sim, orbit)
+    d0 = sm.max_norm(sm.scaled_difference(start, orbit.state, orbit.params, sm.orbit_scale(orbit)))
+    k = orbit.period
+    per_period = dist[k - 1::k]
+    rate = sm.fit_decay_rate(per_period[:, None], max(per_period.shape[0] // 6, 1), 1e-12, 1e-1)
+    return sim, states, times, edges, dist, d0, orbit_stability(orbit).spectral_radius, rate
+
+
+def _run(args) -> int:
+    import jax
+    import numpy as np
+
     from ..reasons import Reason
 
     point = model_metadata(args)
@@ -150,17 +163,13 @@ def _run(args) -> int:
     given_start = parse_start(args)
     orbit = orbit_at(point)
     start, direction = start_state(orbit, args, given_start)
-    sim = sm.simulate(start, orbit.params, args.impacts)
-    states, times, edges = sm.prepend(start, sim)
-    dist = np.asarray(sm.distance_to_orbit(sim, orbit))
-    d0 = float(sm.max_norm(sm.scaled_difference(start, orbit.state, orbit.params, sm.orbit_scale(orbit))))
+    sim, states, times, edges, dist, d0, radius, rate = jax.jit(_trajectory, static_argnums=2)(
+        start, orbit, args.impacts)
+    dist, d0, radius, rate = np.asarray(dist), float(d0), float(radius), float(rate)
     reasons = np.asarray(sim.reasons)
     failed = np.flatnonzero(reasons != Reason.OK)
     reason = Reason(int(reasons[-1]))
     k = orbit.period
-    radius = float(jax.jit(orbit_stability)(orbit).spectral_radius)
-    per_period = dist[k - 1::k]
-    rate = float(sm.fit_decay_rate(jnp.asarray(per_period)[:, None], max(len(per_period) // 6, 1), 1e-12, 1e-1))
     start_vector = [finite_or_none(v) for v in np.asarray(start.vector())]
     summary = metadata(
         point, period=k, impacts=args.impacts, perturb=args.perturb, perturb_unit=PERTURB_UNIT, seed=args.seed,
