@@ -27,6 +27,7 @@ FIGURES = {
     "basins": "wedgejax.figures.basins",  # issue 7 (simulation)
     "lyapunov": "wedgejax.figures.lyapunov",  # issue 7 (simulation)
     "exact": "wedgejax.figures.exact",  # issue 6 (exact rotational wedge)
+    "cascade": "wedgejax.figures.cascade",  # period-doubling cascade (wedgejax.branch)
 }
 
 

@@ -20,6 +20,35 @@ G = 9.81
 E_COLOURS = ("#000000", "#1f77b4", "#2ca02c", "#ff7f0e", "#d62728")
 
 
+STREAM = None  # where Steps writes (None: sys.stderr, looked up when written); ``wedgejax figures`` sets it
+
+
+class Steps:
+    """The progress line of a figure that takes a while: ``steps.step("e = 0.5")`` after each of ``total`` parts.
+
+    Each step writes ``    fig7 [########------------] 4/10 (a) e = 0.7, 12.3 s`` to :data:`STREAM`
+    (stderr), the bar of :func:`wedgejax.sweep.progress.bar` and the seconds since the start.
+    """
+
+    def __init__(self, name: str, total: int):
+        import time
+
+        self.name, self.total, self.done = name, int(total), 0
+        self._clock = time.perf_counter
+        self.start = self._clock()
+
+    def step(self, what: str = "") -> None:
+        import sys
+
+        from wedgejax.sweep.progress import bar
+
+        self.done += 1
+        stream = sys.stderr if STREAM is None else STREAM
+        text = f"{what}, " if what else ""
+        print(f"    {self.name} {bar(self.done, self.total)} {text}{self._clock() - self.start:.1f} s",
+              file=stream, flush=True)
+
+
 def ensure_x64() -> None:
     """Switch JAX to float64: stability is decided near |lambda| = 1 (the CLI does the same)."""
     import jax
@@ -71,17 +100,22 @@ def _clean(obj, digits: int):
 
 def save_json(data: dict, out_dir: pathlib.Path, name: str, digits: int = 10) -> pathlib.Path:
     """Write ``data`` as ``out_dir/name`` (JSON, floats to ``digits`` significant digits)."""
+    from wedgejax.sweep.store import atomic_write
+
     path = pathlib.Path(out_dir) / name
     # Compact: the arrays would otherwise take one line per number.
-    path.write_text(json.dumps(_clean(data, digits), separators=(",", ":")) + "\n")
+    with atomic_write(path, "w") as f:
+        f.write(json.dumps(_clean(data, digits), separators=(",", ":")) + "\n")
     return path
 
 
 def save_csv(out_dir: pathlib.Path, name: str, header: list[str], columns: list) -> pathlib.Path:
     """Write equal-length ``columns`` under ``header`` as ``out_dir/name`` (CSV, 12 significant digits)."""
+    from wedgejax.sweep.store import atomic_write
+
     path = pathlib.Path(out_dir) / name
     cols = [np.asarray(c).ravel() for c in columns]
-    with path.open("w") as f:
+    with atomic_write(path, "w") as f:
         f.write(",".join(header) + "\n")
         for row in zip(*cols):
             f.write(",".join(_cell(v) for v in row) + "\n")
@@ -180,24 +214,21 @@ CHUNK = 8192  # points per compiled call of the point kernels below: one compila
 
 
 def chunked(kernel, arrays, constants=(), chunk: int = CHUNK):
-    """Return ``kernel(*arrays_chunk, *constants)`` over flat ``arrays``, in padded chunks of ``chunk`` points.
+    """Return ``kernel(*arrays_chunk, *constants)`` over the broadcast ``arrays``, or None for no points.
 
-    Every call has the same shape, so a kernel compiles once however many points a figure asks for
-    (a grid, then the points of a traced curve). Outputs are NumPy arrays of the points' shape.
+    :func:`wedgejax.batch.apply` does the work, in padded chunks of ``chunk`` points: every call has
+    the same shape, so a kernel compiles once however many points a figure asks for (a grid, then
+    the points of a traced curve). Outputs are NumPy arrays of the points' shape.
     """
+    from wedgejax.batch import apply
+
     arrays = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in arrays))
     shape = arrays[0].shape
     flat = [a.ravel() for a in arrays]
-    total = flat[0].size
-    if total == 0:
+    if flat[0].size == 0:
         return None
-    pad = -total % chunk
-    flat = [np.concatenate([a, np.full(pad, a[0])]) for a in flat]
-    pieces = []
-    for start in range(0, total + pad, chunk):
-        out = kernel(*(a[start:start + chunk] for a in flat), *constants)
-        pieces.append([np.asarray(v) for v in out])
-    return tuple(np.concatenate(parts)[:total].reshape(shape) for parts in zip(*pieces))
+    out = apply(kernel, flat, constants, chunk=chunk)
+    return tuple(np.asarray(v).reshape(shape + np.shape(v)[1:]) for v in out)
 
 
 @functools.cache

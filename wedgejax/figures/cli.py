@@ -10,20 +10,27 @@ import pathlib
 import sys
 import time
 
-from . import FIGURES, available, load
+from wedgejax.sweep.progress import bar
+
+from . import FIGURES, _common, available, load
 
 FORMATS = ("png", "pdf", "svg")
 
 
-def _bar(done: int, total: int, width: int = 20) -> str:
-    filled = round(width * done / max(total, 1))
-    return "[" + "#" * filled + "-" * (width - filled) + f"] {done}/{total}"
+def timing_table(rows, total: float, mode: str) -> str:
+    """Return the per-figure timing table printed at the end of a run: ``rows`` of (name, seconds, files)."""
+    lines = [f"timings ({mode}):", f"  {'figure':10s} {'seconds':>8s} {'files':>6s}"]
+    lines += [f"  {name:10s} {seconds:8.1f} {files:6d}" for name, seconds, files in rows]
+    lines.append(f"  {'total':10s} {total:8.1f} {sum(r[2] for r in rows):6d}")
+    return "\n".join(lines)
 
 
 def run(names, out: str, quick: bool, fmt: str, stream=None) -> list[pathlib.Path]:
     """Make the figures ``names`` (all offered ones if empty) into ``out``; return the files written.
 
-    Progress goes to ``stream``, one line per figure. Raises :class:`wedgejax.cli.UserError` for a
+    Progress goes to ``stream`` (stderr): one line before and after each figure, the progress lines
+    of the slow figures in between (:class:`wedgejax.figures._common.Steps`), and at the end a
+    table of the seconds each figure took (:func:`timing_table`). Raises :class:`wedgejax.cli.UserError` for a
     name that is not offered, an unknown format, or an output folder that cannot be made.
     """
     from wedgejax.cli import UserError
@@ -47,19 +54,27 @@ def run(names, out: str, quick: bool, fmt: str, stream=None) -> list[pathlib.Pat
         raise UserError(f"--out {str(out_dir)!r} is not a folder")
 
     written: list[pathlib.Path] = []
+    timings = []
     start = time.perf_counter()
     mode = "quick" if quick else "full resolution"
-    for i, name in enumerate(names):
-        module = load(name)
-        print(f"{_bar(i, len(names))} {name}: {module.TITLE} ({mode}) ...", file=stream, flush=True)
-        t0 = time.perf_counter()
-        paths = module.make(out_dir, quick, fmt)
-        written.extend(paths)
-        shown = ", ".join(str(p) for p in paths)
-        print(f"{_bar(i + 1, len(names))} {name}: done in {time.perf_counter() - t0:.1f} s -> {shown}",
-              file=stream, flush=True)
-    print(f"wedgejax figures: {len(names)} figure(s), {len(written)} file(s) in {out_dir} "
-          f"({time.perf_counter() - start:.1f} s)", file=stream, flush=True)
+    previous, _common.STREAM = _common.STREAM, stream  # the figures' own progress lines (_common.Steps)
+    try:
+        for i, name in enumerate(names):
+            module = load(name)
+            print(f"{bar(i, len(names))} {name}: {module.TITLE} ({mode}) ...", file=stream, flush=True)
+            t0 = time.perf_counter()
+            paths = module.make(out_dir, quick, fmt)
+            seconds = time.perf_counter() - t0
+            written.extend(paths)
+            timings.append((name, seconds, len(paths)))
+            shown = ", ".join(str(p) for p in paths)
+            print(f"{bar(i + 1, len(names))} {name}: done in {seconds:.1f} s -> {shown}", file=stream, flush=True)
+    finally:
+        _common.STREAM = previous
+    total = time.perf_counter() - start
+    print(f"wedgejax figures: {len(names)} figure(s), {len(written)} file(s) in {out_dir} ({total:.1f} s)",
+          file=stream, flush=True)
+    print(timing_table(timings, total, mode), file=stream, flush=True)
     return written
 
 

@@ -39,7 +39,7 @@ def _settings(quick: bool) -> dict:
 
 
 def _intervals(model: str, thetas_deg, es, s: dict):
-    from wedgejax.exact import stable_amplitude_intervals
+    from wedgejax.intervals import stable_amplitude_intervals
 
     return stable_amplitude_intervals(model, 1, 1, np.radians(thetas_deg), np.asarray(es, float),
                                       samples=s["samples"], bisections=s["bisections"])
@@ -47,7 +47,7 @@ def _intervals(model: str, thetas_deg, es, s: dict):
 
 def compute(quick: bool) -> dict:
     """Return everything the figure shows (package units converted to degrees)."""
-    from wedgejax.exact import classify
+    from wedgejax.intervals import classify_points
     from wedgejax.orbits import rotational_minimum_amplitude
 
     _common.ensure_x64()
@@ -77,7 +77,7 @@ def compute(quick: bool) -> dict:
         amps = amps[amps < math.radians(MAP_AMPLITUDE[1])]
         entry = {"theta_deg": float(th[j]), "e": float(ee[j]), "amplitude_deg": np.degrees(amps)}
         for name, model in MODELS.items():
-            _, rho, reason, _ = classify(model, 1, 1, math.radians(th[j]), ee[j], amps)
+            _, rho, reason, _ = classify_points(model, 1, 1, math.radians(th[j]), ee[j], amps)
             entry[name] = rho
             entry[name + "_reason"] = reason
         curves.append(entry)
@@ -110,7 +110,7 @@ def compute(quick: bool) -> dict:
     for e in RESTITUTIONS:
         tt, aa = np.meshgrid(np.radians(map_theta), np.radians(map_amp), indexing="ij")
         for name, model in MODELS.items():
-            cls, _, _, _ = classify(model, 1, 1, tt, e, aa)
+            cls, _, _, _ = classify_points(model, 1, 1, tt, e, aa)
             masks[f"{name}_e{e:g}"] = cls
     return {"intervals": rows, "curves": curves, "convergence": convergence, "convergence_rates": rates,
             "map": {"theta_deg": map_theta, "amplitude_deg": map_amp, "classes": masks,

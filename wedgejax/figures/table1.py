@@ -100,7 +100,10 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
     del quick, fmt
     _common.ensure_x64()
     rows = measured_rows()
+    from wedgejax.sweep.store import atomic_write
+
     md = pathlib.Path(out_dir) / "table1.md"
-    md.write_text(markdown(rows))
+    with atomic_write(md, "w") as f:
+        f.write(markdown(rows))
     return [md, _common.save_json({"table": "Table I", "unit": "pi / omega", "e": E, "rows": rows}, out_dir,
                                   "table1.json", 12)]
