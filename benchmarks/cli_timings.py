@@ -18,6 +18,7 @@ import tempfile
 import time
 
 COMMANDS = [
+    "python -c import_jax",  # the floor: importing JAX alone (the load of the machine shows here first)
     "wedgejax --help",
     "wedgejax --version",
     "wedgejax orbit --help",
@@ -31,8 +32,9 @@ COMMANDS = [
 
 def wall(command: str, env: dict) -> float:
     """Return the wall time [s] of ``command`` run in a fresh process (raises if it fails)."""
+    argv = [sys.executable, "-c", "import jax"] if command == "python -c import_jax" else command.split()
     t0 = time.perf_counter()
-    subprocess.run(command.split(), env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(argv, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     return time.perf_counter() - t0
 
 
@@ -40,7 +42,7 @@ def main(verbs) -> None:
     rows = []
     for command in COMMANDS:
         words = command.split()
-        if verbs and (len(words) < 2 or words[1] not in verbs):
+        if verbs and words[1] not in verbs and words[0] != "python":
             continue
         with tempfile.TemporaryDirectory() as cache:
             env = {**os.environ, "WEDGEJAX_CACHE_DIR": cache}
