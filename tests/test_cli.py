@@ -161,8 +161,8 @@ spec = importlib.util.find_spec("wedgejax")
 stub = types.ModuleType("wedgejax"); stub.__path__ = list(spec.submodule_search_locations); stub.__version__ = "0"
 sys.modules["wedgejax"] = stub
 import wedgejax.cli.app as app
-app.VERB_MODULES = [m for m in app.VERB_MODULES if m.startswith("wedgejax.cli.") or m in
-                    ("wedgejax.cli_sweep", "wedgejax.figures.cli")]
+# The verbs of this package (the other verb modules are checked by their owners).
+app.VERB_MODULES = [m for m in app.VERB_MODULES if m.startswith("wedgejax.cli.")]
 for argv in (["--help"], ["orbit", "--help"], ["--version"], ["boundary", "--help"], ["simulate", "--help"]):
     assert app.main(argv) == 0
 print(sorted(m for m in sys.modules if m == "jax" or m.startswith("jax.") or m == "matplotlib"))
