@@ -62,8 +62,8 @@ from .impact import rotational_impact
 from .newton import wrap_angle
 from .orbits import Orbit, _masked, rotational_orbit
 from .params import STANDARD_GRAVITY, TWO_PI, RotationalWedge, State, as_array
+from .precision import is_double
 from .reasons import Reason
-
 
 # Codes of the exact model (see the module docstring): the core's own where it defines them.
 EDGE_OUT_OF_RANGE = getattr(Reason, "EDGE_OUT_OF_RANGE", Reason.NO_SOLUTION)
@@ -631,6 +631,10 @@ def exact_orbit(n: int, m: int, theta, e, amplitude, omega=TWO_PI, g=STANDARD_GR
     orbit = exact_orbit_from_seed(params, State(*(jnp.where(exists, v, jnp.nan) for v in seed.state)),
                                   seed.flight_times)
     reason = jnp.where(exists, orbit.reason, seed.reason).astype(jnp.int32)
+    if not is_double(theta.dtype):
+        # The certified first-impact search (_search) bounds the ball-edge distance to rounding:
+        # float32 cannot certify it. Say so instead of reporting a spurious crossing or graze.
+        reason = jnp.where(exists, jnp.int32(Reason.INSUFFICIENT_PRECISION), reason)
     return _masked(orbit.state, orbit.flight_times, orbit.params, reason)
 
 
@@ -642,7 +646,6 @@ registry.register(registry.Family(
 # :mod:`wedgejax.intervals`; its names stay importable from here for existing scripts.
 from .intervals import Interval, stable_amplitude_intervals  # noqa: E402
 from .intervals import classify_points as classify  # noqa: E402
-
 
 __all__ = [
     "ExactWedge",

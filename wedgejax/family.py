@@ -26,6 +26,7 @@ from . import registry
 from .multipliers import Multipliers, orbit_stability
 from .orbits import Orbit
 from .params import STANDARD_GRAVITY, TWO_PI
+from .precision import warn_if_single
 from .reasons import Reason
 
 #: The built-in family names (the registry may hold more: :func:`wedgejax.registry.names`).
@@ -39,6 +40,7 @@ def amplitude_units() -> dict[str, str]:
 
 def orbit_of(model: str, n: int, m: int, theta, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY) -> Orbit:
     """Return the (n, m) orbit of the family ``model`` (see the module docstring for the names)."""
+    warn_if_single()
     return registry.get(model).orbit(n, m, theta, e, amplitude, omega, g)
 
 

@@ -40,8 +40,10 @@ from .polynomial import (  # noqa: F401  (re-exported: the polynomial numerics u
     characteristic_polynomial,
     differentiable_roots,
     polynomial_roots,
+    reciprocal_margin,
     schur_cohn,
 )
+from .precision import decision_band
 
 
 class Stability(enum.IntEnum):
@@ -51,6 +53,7 @@ class Stability(enum.IntEnum):
     MARGINAL = 1  # conservative map, every multiplier on the unit circle
     UNSTABLE = 2
     NONE = 3  # no orbit
+    UNDECIDED = 4  # float32 only: the margin to |lambda| = 1 is below what float32 can resolve
 
     @property
     def label(self) -> str:
@@ -134,6 +137,14 @@ def classify_jacobian(jac: Array, exists: Array, conservative: Array, unit_multi
         jnp.where(marginal, Stability.MARGINAL, Stability.UNSTABLE),
         jnp.where(stable, Stability.STABLE, Stability.UNSTABLE),
     ).astype(jnp.int32)
+    band = decision_band(fixed.dtype)
+    if band > 0.0:  # float32: say so where the margin is below what the precision resolves
+        jury_margin = jnp.min(jnp.abs(1.0 - jnp.abs(jax.lax.stop_gradient(jury))), axis=-1)
+        rest = _deflate_unit(fixed) if d in (3, 5) else fixed
+        z_margin = jnp.where(unit_multiplier, reciprocal_margin(rest), reciprocal_margin(fixed)) if d in (3, 5) \
+            else reciprocal_margin(fixed)
+        undecided = jnp.where(conservative, z_margin < band, jury_margin < band)
+        cls = jnp.where(undecided, jnp.int32(Stability.UNDECIDED), cls)
     cls = jnp.where(exists, cls, jnp.int32(Stability.NONE))
     radius = jnp.max(jnp.abs(roots), axis=-1)
     nan = jnp.nan

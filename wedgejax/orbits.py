@@ -33,6 +33,7 @@ from .params import (
     State,
     as_array,
 )
+from .precision import warn_if_single
 from .protocol import wrap_angles
 from .reasons import Reason, first_reason
 
@@ -422,6 +423,7 @@ def find_orbit(params, seed, k: int, tie_offsets: bool = True, tol: float | None
     """
     from .models import iterate
 
+    warn_if_single()
     d = params.active_coordinates
     x0 = seed.vector()
     tol = default_tolerance(x0.dtype) if tol is None else tol

@@ -322,6 +322,27 @@ def _reciprocal_marginal(poly: Array) -> Array:
     return jnp.zeros(poly.shape[:-1], dtype=bool)
 
 
+def reciprocal_margin(poly: Array) -> Array:
+    """Return how far a reciprocal polynomial of degree 2 or 4 is from changing :func:`_reciprocal_marginal`.
+
+    The smallest of the distances of its decision quantities from their thresholds (``|z| = 2`` for
+    each ``z = lambda + 1/lambda``, and the discriminant of the ``z`` quadratic, scaled by its
+    coefficients): where it is below the working precision the marginal/unstable verdict is not
+    decided. Infinite for other degrees.
+    """
+    d = poly.shape[-1] - 1
+    if d == 2:
+        return jnp.abs(2.0 - jnp.abs(poly[..., 1]))
+    if d == 4:
+        a, b = poly[..., 1], poly[..., 2]
+        disc = a * a - 4.0 * (b - 2.0)
+        sq = jnp.sqrt(jnp.abs(disc))
+        z1, z2 = (-a + sq) / 2.0, (-a - sq) / 2.0
+        scale = 1.0 + a * a + 4.0 * jnp.abs(b - 2.0)
+        return jnp.minimum(jnp.abs(disc) / scale, jnp.minimum(jnp.abs(2.0 - jnp.abs(z1)), jnp.abs(2.0 - jnp.abs(z2))))
+    return jnp.full(poly.shape[:-1], jnp.inf, poly.dtype)
+
+
 @jax.custom_jvp
 def differentiable_roots(poly: Array) -> Array:
     """:func:`polynomial_roots` with derivatives by implicit differentiation of ``p(z) = 0``.

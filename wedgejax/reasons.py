@@ -24,6 +24,7 @@ class Reason(enum.IntEnum):
     EDGE_OUT_OF_RANGE = 9  # exact model: an edge would pass the vertical or the horizontal
     EARLIER_CROSSING = 10  # exact model: the ball meets a moving edge before the steady impact
     GRAZING = 11  # exact model: the ball only grazes an edge; no certified impact
+    INSUFFICIENT_PRECISION = 12  # float32 cannot establish this orbit: enable float64
 
     @property
     def text(self) -> str:
@@ -44,6 +45,7 @@ _TEXT = {
     Reason.EDGE_OUT_OF_RANGE: "an edge would pass the vertical or the horizontal",
     Reason.EARLIER_CROSSING: "the ball meets a moving edge before the steady impact",
     Reason.GRAZING: "the ball grazes an edge (no certified impact)",
+    Reason.INSUFFICIENT_PRECISION: "cannot be decided in float32: enable float64 (jax_enable_x64)",
 }
 
 
