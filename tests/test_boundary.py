@@ -129,9 +129,13 @@ def test_critical_pair_tells_a_complex_pair_from_a_neutral_saddle():
 
 
 def test_rotational_period_one_at_30_degrees(report):
-    """Stable on an interval around 7.0-8.2 deg, from a fold to a Neimark-Sacker point."""
+    """Stable on an interval around 7.0-8.2 deg, from a branch point to a Neimark-Sacker point.
+
+    The lower end is a multiplier +1 on a family that exists on both sides (it does not turn): a
+    branch point, where the asymmetric orbit of tests/test_branch.py crosses and takes over.
+    """
     types = [b.type for b in report.boundaries]
-    assert types == ["existence", "fold", "neimark-sacker"]
+    assert types == ["existence", "branch-point", "neimark-sacker"]
     a_min = float(rotational_minimum_amplitude(1, THETA, E))
     assert report.boundaries[0].value == pytest.approx(a_min, rel=1e-12)  # (58)
     assert a_min / DEG == pytest.approx(7.0197, abs=1e-4)
@@ -286,7 +290,7 @@ def test_cli_boundary_json(capsys, report):
     assert code == 0
     data = json.loads(out)
     np.testing.assert_allclose(data["intervals"], np.rad2deg(report.intervals), rtol=1e-12)
-    assert [b["type"] for b in data["boundaries"]] == ["existence", "fold", "neimark-sacker"]
+    assert [b["type"] for b in data["boundaries"]] == ["existence", "branch-point", "neimark-sacker"]
     np.testing.assert_allclose([b["amplitude_deg"] for b in data["boundaries"]],
                                [np.rad2deg(b.value) for b in report.boundaries], rtol=1e-12)
     assert data["minimum_amplitude_deg"] == pytest.approx(7.0197, abs=1e-4)
@@ -299,7 +303,7 @@ def test_cli_boundary_empty_path_and_text(capsys):
     code, out, _ = run_cli(capsys, "boundary", "--theta", "30", "--e", "0.5", "--range", "10:20", "--json")
     assert code == 0 and json.loads(out)["boundaries"] == [] and json.loads(out)["intervals"] == []
     code, out, _ = run_cli(capsys, "boundary", "--theta", "30", "--e", "0.5", "--range", "0.5:30")
-    assert code == 0 and "fold" in out and "stable: [7.037" in out
+    assert code == 0 and "branch-point" in out and "stable: [7.037" in out
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -59,7 +59,16 @@ TWO_PI = 2.0 * np.pi
 PARAMETERS = ("theta", "e", "amplitude")
 MARGINS = ("fold", "flip", "neimark-sacker", "existence")
 FOLD, FLIP, NEIMARK_SACKER, EXISTENCE = range(4)
-BOUNDARY_TYPES = MARGINS
+#: The types of a boundary. A multiplier +1 where the family exists on both sides (it does not
+#: turn) is a ``branch-point`` (transcritical or pitchfork: another orbit crosses this one and
+#: exchanges stability with it, see :mod:`wedgejax.branch`); a ``fold`` is a multiplier +1 where the
+#: family turns (it exists on one side only). Both vanish the fold margin ``det(I - J)``.
+BOUNDARY_TYPES = ("fold", "branch-point", "flip", "neimark-sacker", "existence")
+
+
+def margin_index(kind) -> int:
+    """Return the index in :data:`MARGINS` of the test function of boundary type ``kind``."""
+    return FOLD if kind == "branch-point" else MARGINS.index(kind)
 
 
 class Point(NamedTuple):
@@ -82,10 +91,12 @@ def make_point(theta=0.0, e=0.0, amplitude=0.0, omega=TWO_PI, g=STANDARD_GRAVITY
 
 
 def _arccos_arguments(model: str, n: int, m: int, point: Point):
-    """Return the arccos arguments of the steady phases of a period-one orbit, (24) and (53).
+    """Return the arccos arguments of the steady phases of an orbit with ``rho = 1``, (24) and (53).
 
-    The same expressions as :func:`wedgejax.orbits.rotational_phases` / ``linear_phases``, kept
-    unclipped so that the existence margin is smooth on both sides of the limit.
+    The period-one orbits and the square wedge's period-two orbits (``rho = 1``, (38)): the same
+    expressions as :func:`wedgejax.orbits.rotational_phases` / ``linear_phases``, kept unclipped so
+    that the existence margin is smooth on both sides of the limit. (A period-two orbit of a
+    non-square wedge does not end where these reach 1: see :func:`existence_margin`.)
     """
     theta = jnp.full_like(point.e, jnp.pi / 4) if model == "square" else point.theta
     st = steady_state(n, m, 1.0, theta, point.omega, point.g)
@@ -100,13 +111,23 @@ def _arccos_arguments(model: str, n: int, m: int, point: Point):
 def existence_margin(model: str, n: int, m: int, point: Point) -> Array:
     """Return a smooth function that changes sign at the existence limit, or NaN where none is known.
 
-    Period-one orbits (``n = 2m - 1``) of the rotational, linear and square models: ``1 - max |c|``
-    over the arccos arguments ``c`` of the steady phases (53) / (24); for the rotational wedge this
-    is ``1 - A_min / A`` with ``A_min`` of (58). Their flight times and impact position (54)-(57)
-    do not depend on ``A`` or ``e`` and are positive for every ``theta`` in (0, 90) degrees, so the
-    arccos is the only limit. Other orbits: NaN (their limits are found by bisection).
+    Period-one orbits (``n = 2m - 1``) of the rotational, linear and square models, and the square
+    model's period-two orbits (``rho = 1``): ``1 - max |c|`` over the arccos arguments ``c`` of the
+    steady phases (53) / (24); for the rotational wedge's period-one orbits this is ``1 - A_min / A``
+    with ``A_min`` of (58). Their flight times and impact position do not depend on ``A`` or ``e``
+    and are positive for every ``theta`` in (0, 90) degrees, so the arccos is the only limit.
+    Period-two orbits of the rotational and linear models: ``1 - A_fold / A`` with ``A_fold`` the
+    fold of ``A(rho)`` on the paper's branch
+    (:func:`wedgejax.amplitude_curve.paper_branch_fold`), where the default orbit is born with its
+    partner of the other branch; the arccos argument passes 1 inside the range (``phi_r`` through 0).
+    Other models (``exact``): NaN (their limits are found by bisection).
     """
-    if n != 2 * m - 1 or model not in ("rotational", "linear", "square"):
+    if model in ("rotational", "linear") and n != 2 * m - 1:
+        from .amplitude_curve import paper_branch_fold
+
+        _, a_fold = paper_branch_fold(model, n, m, point.theta, point.e, point.omega, point.g)
+        return 1.0 - a_fold / point.amplitude
+    if model not in ("rotational", "linear", "square") or (model != "square" and n != 2 * m - 1):
         return jnp.full_like(point.amplitude, jnp.nan)
     c_r, c_l = _arccos_arguments(model, n, m, point)
     return 1.0 - jnp.maximum(jnp.abs(c_r), jnp.abs(c_l))
@@ -228,7 +249,9 @@ def bisect_existence(model: str, n: int, m: int, frame: Frame, inside: Array, ou
     """Return the last point found inside on each segment ``inside -> outside`` (B, 2).
 
     Bisection on the existence flag itself (64 halvings of the segment) works for every way an
-    orbit can stop existing: an arccos argument beyond 1, no ``rho``, a flight time or ``R`` reaching 0.
+    orbit can stop existing: an arccos argument beyond 1 (period one), the fold of ``A(rho)``
+    (period two: the flag flips exactly at ``A = A_fold``, :func:`existence_margin`), a flight time
+    or ``R`` reaching 0, the exact model's own limits.
     """
 
     def exists(u):
@@ -285,7 +308,11 @@ def differentiate(model: str, n: int, m: int, frame: Frame, u) -> tuple:
 
 
 def existence_edges(model: str, n: int, m: int, frame: Frame, inside, outside) -> np.ndarray:
-    """Return the last existing point on each segment ``inside -> outside`` (B, 2)."""
+    """Return the last existing point on each segment ``inside -> outside`` (B, 2).
+
+    Located by :func:`bisect_existence` to adjacent floats; for period-two orbits the edge is the
+    fold of ``A(rho)``, below the old limit where an arccos argument of (53) reached 1.
+    """
     return _chunked(bisect_existence, DIFF_CHUNK, model, n, m, frame, inside, outside)
 
 
@@ -512,7 +539,9 @@ def find_boundaries(model: str, n: int, m: int, *, theta=None, e=None, amplitude
     for u, k, r in zip(hits.point, hits.kind, hits.residual):
         # One root found from two brackets (a margin that touches zero) is one boundary.
         if not any(f[1] == MARGINS[k] and abs(f[0] - u[0]) <= 1e-12 * max(abs(u[0]), 1e-300) for f in found):
-            found.append((float(u[0]), MARGINS[k], float(r)))
+            # A fold margin that changes sign between two points where the orbit exists: the family
+            # does not turn there, so the multiplier +1 is a branch point, not a fold.
+            found.append((float(u[0]), "branch-point" if k == FOLD else MARGINS[k], float(r)))
     evaluations = hits.evaluations
 
     def run(v):
@@ -550,7 +579,7 @@ def find_boundaries(model: str, n: int, m: int, *, theta=None, e=None, amplitude
 
 def margin_at(model: str, n: int, m: int, kind: str, point: Point) -> Array:
     """Return the test function of boundary type ``kind`` at ``point`` (smooth in every parameter)."""
-    return point_margins(model, n, m, point)[1][MARGINS.index(kind)]
+    return point_margins(model, n, m, point)[1][margin_index(kind)]
 
 
 def boundary_gradient(model: str, n: int, m: int, boundary: Boundary, point: Point, wrt=("theta", "e")) -> dict:
@@ -564,7 +593,7 @@ def boundary_gradient(model: str, n: int, m: int, boundary: Boundary, point: Poi
     (:func:`existence_margin`), else the result is NaN.
     """
     p = point.at(boundary.param, as_array(boundary.value))
-    k = MARGINS.index(boundary.type)
+    k = margin_index(boundary.type)
     origin = np.array([float(p.theta), float(p.e), float(p.amplitude)])
     out = {}
     for name in wrt:
@@ -587,7 +616,7 @@ def locate(model: str, n: int, m: int, kind, param: str, guess, point: Point, *,
     ones, ``-(dF/dp) / (dF/dvalue)``, not derivatives of the iterations. NaN where Newton fails
     (for example where the orbit stops existing before the margin vanishes).
     """
-    k = MARGINS.index(kind) if isinstance(kind, str) else kind
+    k = margin_index(kind) if isinstance(kind, str) else kind
 
     def F(v):
         return point_margins(model, n, m, point.at(param, v))[1][k]
@@ -631,6 +660,7 @@ def report_to_dict(report: BoundaryReport) -> dict:
 
 __all__ = [
     "BOUNDARY_TYPES",
+    "margin_index",
     "Boundary",
     "BoundaryReport",
     "Point",
