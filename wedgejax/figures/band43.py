@@ -147,7 +147,7 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
         # pairs; its class (Schur-Cohn) is exact there, but the root finder's modulus of a double root
         # is not reliable, so the cartoon is compared by class: its stable Gamma interval.
         c_stable_slice = c_codes_slice == Stability.STABLE
-        bx.plot(curve, radius, color=colour, lw=1.5, label=f"ball, n = {n}")
+        bx.plot(curve, radius, color=colour, lw=1.5, label=f"ball, $n$ = {n}")
         lo_edge, hi_edge = band(n, E_SLICE)
         for x in (lo_edge, hi_edge):
             bx.axvline(float(x), color=colour, ls=":", lw=1.0)
@@ -170,20 +170,20 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
         })
     ax.set_xlim(0, 1)
     ax.set_ylim(0, GAMMA_MAX)
-    ax.set_xlabel("coefficient of restitution e [-]")
-    ax.set_ylabel("Gamma = A omega^2 / g  [-]  (sqrt(2) A omega^2 / g in (43))")
+    ax.set_xlabel("coefficient of restitution $e$ [-]")
+    ax.set_ylabel(r"nondimensional amplitude $\Gamma = A\omega^2/g$ [-]  ($\sqrt{2}\,A\omega^2/g$ in (43))")
     ax.set_title("stable sets: ball Jacobian (shaded), square cartoon (lines), band (43) (dashed)", fontsize=9)
-    handles = [plt.Rectangle((0, 0), 1, 1, color=c, alpha=0.3, label=f"n = {n}: ball, exact Jacobian")
+    handles = [plt.Rectangle((0, 0), 1, 1, color=c, alpha=0.3, label=f"$n$ = {n}: ball, exact Jacobian")
                for n, c in zip(ORDERS, COLOURS)]
-    handles += [plt.Line2D([], [], color="0.3", lw=1.0, label="square cartoon (n, 1), exact Jacobian"),
+    handles += [plt.Line2D([], [], color="0.3", lw=1.0, label="square cartoon ($n$, 1), exact Jacobian"),
                 plt.Line2D([], [], color="k", ls="--", lw=1.0, label="band (43)")]
     ax.legend(handles=handles, loc="upper right", fontsize=7.5)
     bx.axhline(1.0, color="0.5", lw=0.8)
     bx.set_xlim(*SLICE_RANGE)
     bx.set_ylim(0, 1.6)
-    bx.set_xlabel("Gamma = A omega^2 / g  [-]")
-    bx.set_ylabel("spectral radius of the one-period Jacobian [-]")
-    bx.set_title(f"e = {E_SLICE:g}: ball's spectral radius, cartoon's stable interval (bars), band (43) edges (dotted)",
+    bx.set_xlabel(r"nondimensional amplitude $\Gamma = A\omega^2/g$ [-]")
+    bx.set_ylabel(r"spectral radius $\max|\lambda|$ of the one-period Jacobian [-]")
+    bx.set_title(f"$e$ = {E_SLICE:g}: ball's spectral radius, cartoon's stable interval (bars), band (43) edges (dotted)",
                  fontsize=8.5)
     bx.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3)
     fig.suptitle("Band (43) — bouncing-ball stability from its closed form and from the Jacobian", fontsize=10.5)

@@ -108,8 +108,8 @@ def plot_basin(out, label, xs, ys, x_name: str, y_name: str, relative: bool = Tr
     out = pathlib.Path(out)
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     _draw(ax, np.asarray(label), np.asarray(xs) * x_scale, np.asarray(ys), ListedColormap(COLOURS))
-    units = {"vr": "|V_n*|" if relative else "m/s", "vn": "|V_n*|" if relative else "m/s",
-             "r": "R*" if relative else "m", "phase": "rad"}
+    units = {"vr": "$|V_n^*|$" if relative else "m/s", "vn": "$|V_n^*|$" if relative else "m/s",
+             "r": "$R^*$" if relative else "m", "phase": "rad"}
     ax.set_xlabel(x_label or f"offset of {x_name} [{units[x_name]}]")
     ax.set_ylabel(f"offset of {y_name} [{units[y_name]}]")
     ax.set_title(title, fontsize=9)
@@ -224,10 +224,10 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
         present |= set(label.ravel().tolist())
         ms = phases / main["omega_rad_per_s"] * 1e3
         _draw(ax, label, ms, velocities * 100, cmap)
-        ax.set_xlabel(f"launch-time offset [ms]  (phase offset / omega, omega = {main['omega_rad_per_s']:.3g} rad/s)")
-        ax.set_ylabel("normal launch velocity offset [% of |V_n*|]")
+        ax.set_xlabel(rf"launch-time offset [ms]  (phase offset / $\omega$, $\omega$ = {main['omega_rad_per_s']:.3g} rad/s)")
+        ax.set_ylabel(r"normal launch velocity offset [% of $|V_n^*|$]")
         kind = "period-one" if entry["period"] == 1 else "period-two"
-        ax.set_title(f"({entry['n']}, {entry['m']}) {kind}, A = {main['amplitude_deg']:g} deg: target "
+        ax.set_title(f"$(n, m)$ = ({entry['n']}, {entry['m']}) {kind}, $A$ = {main['amplitude_deg']:g}°: target "
                      f"{100 * main['target_area_fraction']:.1f} % of the box,\nphase width "
                      f"{main['phase_width_rad']:.3f} rad = {main['phase_width_ms']:.0f} ms", fontsize=9)
     # Zoom on the basins: both scans reach +-pi in phase (+-716 ms and +-394 ms), all of it beyond
@@ -236,9 +236,9 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
         ax.set_xlim(-ZOOM_MS, ZOOM_MS)
     axes[1].legend(handles=[Patch(color=COLOURS[c], label=LABELS[c].replace("_", " ")) for c in sorted(present)],
                    loc="upper right", fontsize=7)
-    fig.suptitle(f"Basins of attraction at R* = {R_STAR} m (theta = {THETA_DEG:g} deg, e = {E:g}, "
-                 f"g = {G_TABLE:.3g} m/s^2): the period-two basin is "
-                 f"{1 / data['comparison']['area_ratio_ms']:.1f}x smaller in launch time x velocity", fontsize=10)
+    fig.suptitle(f"Basins of attraction at $R^*$ = {R_STAR} m ($\\theta$ = {THETA_DEG:g}°, $e$ = {E:g}, "
+                 f"$g$ = {G_TABLE:.3g} m/s²): the period-two basin is "
+                 f"{1 / data['comparison']['area_ratio_ms']:.1f}× smaller in launch time × velocity", fontsize=10)
     fig.tight_layout()
     paths = [_common.save_figure(fig, out_dir, "basins", fmt), _common.save_json(data, out_dir, "basins.json", 7)]
     rows = [(o["n"], o["m"], r) for o in data["orbits"] for r in o["table"] if r.get("exists")]

@@ -52,6 +52,7 @@ def compute(quick: bool) -> dict:
 
     _common.ensure_x64()
     s = _settings(quick)
+    steps = _common.Steps("exact", 4)
     th, ee = np.meshgrid(THETAS, RESTITUTIONS, indexing="ij")
     th, ee = th.ravel(), ee.ravel()
     found = {name: _intervals(model, th, ee, s) for name, model in MODELS.items()}
@@ -68,6 +69,7 @@ def compute(quick: bool) -> dict:
             row["shift_hi_percent"] = 100.0 * (xa["hi_deg"] / sm["hi_deg"] - 1.0)
             row["width_change_percent"] = 100.0 * ((xa["hi_deg"] - xa["lo_deg"]) / (sm["hi_deg"] - sm["lo_deg"]) - 1.0)
         rows.append(row)
+    steps.step("stable intervals, both models")
 
     # Spectral radius along the amplitude, from just above A_min (log-spaced in A - A_min).
     curves = []
@@ -81,6 +83,7 @@ def compute(quick: bool) -> dict:
             entry[name] = rho
             entry[name + "_reason"] = reason
         curves.append(entry)
+    steps.step("spectral radius along A")
 
     # Convergence of the interval ends as e -> 1.
     conv_e = np.asarray(s["conv_e"])
@@ -94,6 +97,7 @@ def compute(quick: bool) -> dict:
                                 "small_hi_deg": math.degrees(sm[0].hi), "exact_lo_deg": math.degrees(xa[0].lo),
                                 "exact_hi_deg": math.degrees(xa[0].hi), "gap_lo": xa[0].lo / sm[0].lo - 1.0,
                                 "gap_hi": xa[0].hi / sm[0].hi - 1.0})
+    steps.step("convergence as e -> 1")
     rates = {}
     for t in THETAS:
         pts = [c for c in convergence if c["theta_deg"] == t and c["gap_lo"] > 0 and c["gap_hi"] > 0]
@@ -112,6 +116,7 @@ def compute(quick: bool) -> dict:
         for name, model in MODELS.items():
             cls, _, _, _ = classify_points(model, 1, 1, tt, e, aa)
             masks[f"{name}_e{e:g}"] = cls
+    steps.step("stable sets in (theta, A)")
     return {"intervals": rows, "curves": curves, "convergence": convergence, "convergence_rates": rates,
             "map": {"theta_deg": map_theta, "amplitude_deg": map_amp, "classes": masks,
                     "classes_legend": "0 stable, 1 marginal, 2 unstable, 3 no orbit (or not admissible)"},
@@ -131,21 +136,53 @@ def _encode(mask) -> list:
     return out
 
 
+def _large_components(mask, min_cells: int) -> np.ndarray:
+    """Return ``mask`` without its connected pieces (4-neighbour) of fewer than ``min_cells`` cells.
+
+    The stable sets have thin slivers along the minimum amplitude (58) that a grid samples as
+    scattered single cells; drawn as outlines they read as dots. The figure draws the large pieces
+    and the line (58) itself (the data file keeps every cell).
+    """
+    mask = np.asarray(mask, dtype=bool)
+    keep = np.zeros_like(mask)
+    seen = np.zeros_like(mask)
+    rows, cols = mask.shape
+    for i0, j0 in zip(*np.nonzero(mask)):
+        if seen[i0, j0]:
+            continue
+        piece, todo = [], [(i0, j0)]
+        seen[i0, j0] = True
+        while todo:
+            i, j = todo.pop()
+            piece.append((i, j))
+            for a, b in ((i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1)):
+                if 0 <= a < rows and 0 <= b < cols and mask[a, b] and not seen[a, b]:
+                    seen[a, b] = True
+                    todo.append((a, b))
+        if len(piece) >= min_cells:
+            keep[tuple(np.transpose(piece))] = True
+    return keep
+
+
 def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
     """Write ``exact.<fmt>`` and ``exact.json`` into ``out_dir``; return their paths."""
     data = compute(quick)
     plt = _common.pyplot()
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    from wedgejax.orbits import rotational_minimum_amplitude
+
     colours = dict(zip(RESTITUTIONS, ("#1f77b4", "#2ca02c", "#d62728")))
-    fig, axes = plt.subplots(2, 3, figsize=(13.5, 8.2))
+    fig, axes = plt.subplots(2, 3, figsize=(13.5, 8.6))
 
     for ax, t in zip(axes[0], THETAS):
         for c in data["curves"]:
             if c["theta_deg"] != t:
                 continue
             col = colours[c["e"]]
-            ax.plot(c["amplitude_deg"], c["exact"], color=col, lw=1.4, label=f"e = {c['e']:g}, exact")
-            ax.plot(c["amplitude_deg"], c["small_amplitude"], color=col, lw=1.0, ls="--",
-                    label=f"e = {c['e']:g}, small-angle (59)")
+            ax.plot(c["amplitude_deg"], c["exact"], color=col, lw=1.4)
+            ax.plot(c["amplitude_deg"], c["small_amplitude"], color=col, lw=1.0, ls="--")
             a_min = next(r["minimum_amplitude_deg"] for r in data["intervals"]
                          if r["theta_deg"] == t and r["e"] == c["e"])
             ax.axvline(a_min, color=col, lw=0.7, ls=":")
@@ -153,11 +190,16 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
         ax.set_xscale("log")
         ax.set_ylim(0.6, 2.0)
         ax.set_xlim(0.5, 30.0)
-        ax.set_xlabel("rotation amplitude A [deg]")
-        ax.set_ylabel("spectral radius [-]")
-        ax.set_title(f"(1,1) orbit, theta = {t:g} deg: dotted = A_min (58)")
-        if t == THETAS[0]:
-            ax.legend(loc="upper right", ncol=1)
+        ax.set_xlabel(r"vibration amplitude $A$ [deg]")
+        ax.set_ylabel(r"spectral radius $\max|\lambda|$ [-]")
+        ax.set_title(rf"(1, 1) orbit, $\theta$ = {t:g}°")
+    # One legend for the top row, above it: colour = e, line style = model.
+    handles = [Line2D([], [], color=colours[e], lw=1.4, label=f"$e$ = {e:g}") for e in RESTITUTIONS]
+    handles += [Line2D([], [], color="0.3", lw=1.4, label="exact model"),
+                Line2D([], [], color="0.3", lw=1.0, ls="--", label="small-angle model (59)"),
+                Line2D([], [], color="0.3", lw=0.7, ls=":", label=r"minimum amplitude $A_{\min}$ (58)")]
+    fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.955), ncol=len(handles), fontsize=8.5,
+               frameon=False)
 
     # Interval bars.
     ax = axes[1, 0]
@@ -168,7 +210,7 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
             for iv in r[name]:
                 ax.barh(y + dy, iv["hi_deg"] - iv["lo_deg"], left=iv["lo_deg"], height=0.32, color=col,
                         alpha=0.45 if hatch else 0.9, hatch=hatch, edgecolor=col)
-        labels.append(f"{r['theta_deg']:g} deg, e = {r['e']:g}")
+        labels.append(rf"$\theta$ = {r['theta_deg']:g}°, $e$ = {r['e']:g}")
         y += 1
     ax.set_yticks(range(len(labels)), labels)
     ax.invert_yaxis()
@@ -177,47 +219,62 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
     ticks = [0.5, 1, 2, 5, 10, 20]
     ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
     ax.minorticks_off()
-    ax.set_xlabel("stable amplitudes A [deg] (hatched: small-angle, solid: exact)")
-    ax.set_title("Stable intervals of A, both models")
+    ax.set_xlabel(r"stable vibration amplitudes $A$ [deg]")
+    ax.legend(handles=[Patch(facecolor="0.5", alpha=0.45, hatch="//", edgecolor="0.5", label="small-angle model"),
+                       Patch(facecolor="0.5", alpha=0.9, label="exact model")], loc="upper right", fontsize=7.5)
+    ax.set_title("Stable intervals of $A$, both models")
 
-    # Fig. 7(a)-like stable sets.
+    # Fig. 7(a)-like stable sets: the exact one filled, the small-angle one outlined.
     ax = axes[1, 1]
     mp = data["map"]
-    tt, aa = np.meshgrid(mp["theta_deg"], mp["amplitude_deg"], indexing="ij")
+    theta, amp = np.asarray(mp["theta_deg"]), np.asarray(mp["amplitude_deg"])
     for e in RESTITUTIONS:
-        for name, ls in (("small_amplitude", "--"), ("exact", "-")):
-            stable = (np.asarray(mp["classes"][f"{name}_e{e:g}"]) == 0).astype(float)
-            if stable.any():
-                ax.contour(tt, aa, stable, levels=[0.5], colors=[colours[e]], linestyles=ls, linewidths=1.2)
-        ax.plot([], [], color=colours[e], label=f"e = {e:g}")
-    ax.plot([], [], color="0.3", ls="--", label="small-angle (59)")
-    ax.plot([], [], color="0.3", ls="-", label="exact")
+        for name in ("small_amplitude", "exact"):
+            stable = _large_components(np.asarray(mp["classes"][f"{name}_e{e:g}"]) == 0, 4)
+            if not stable.any():
+                continue
+            if name == "exact":
+                ax.contourf(theta, amp, stable.T.astype(float), levels=[0.5, 1.5], colors=[colours[e]], alpha=0.25)
+            for line in _common.contour_lines(theta, amp, stable):
+                ax.plot(line[:, 0], line[:, 1], color=colours[e], lw=1.2 if name == "exact" else 1.0,
+                        ls="-" if name == "exact" else "--")
+        a_min = np.degrees(np.asarray(rotational_minimum_amplitude(1, np.radians(theta), e)))
+        ax.plot(theta, a_min, ":", color=colours[e], lw=0.9)
     ax.set_yscale("log")
-    ax.set_xlabel("theta [deg]")
-    ax.set_ylabel("A [deg]")
-    ax.set_title("Stable sets in (theta, A), as Fig. 7(a)")
-    ax.legend(loc="upper left")
+    ax.set_xlim(*MAP_THETA)
+    ax.set_ylim(*MAP_AMPLITUDE)
+    ax.set_xlabel(r"impact angle $\theta$ [deg]")
+    ax.set_ylabel(r"vibration amplitude $A$ [deg]")
+    ax.set_title(r"Stable sets in ($\theta$, $A$), as Fig. 7(a)")
+    ax.legend(handles=[Patch(facecolor="0.5", alpha=0.25, edgecolor="0.3", label="exact model: stable"),
+                       Line2D([], [], color="0.3", ls="--", label="small-angle model: boundary"),
+                       Line2D([], [], color="0.3", ls=":", label=r"minimum amplitude $A_{\min}$ (58)"
+                              "\n(thin stable strips along it not drawn)")],
+              loc="upper left", fontsize=7)
 
-    # Convergence as e -> 1.
+    # Convergence as e -> 1: colour = which end, marker = theta.
     ax = axes[1, 2]
     marks = dict(zip(THETAS, ("o", "s", "^")))
+    ends = (("gap_lo", "#1f77b4"), ("gap_hi", "#d62728"))
     for t in THETAS:
         pts = [c for c in data["convergence"] if c["theta_deg"] == t]
         x = [1.0 - c["e"] for c in pts]
-        ax.loglog(x, [abs(c["gap_lo"]) for c in pts], marker=marks[t], color="#1f77b4", lw=1,
-                  label=f"lower end (fold), theta = {t:g}")
-        ax.loglog(x, [abs(c["gap_hi"]) for c in pts], marker=marks[t], color="#d62728", lw=1,
-                  label=f"upper end (Neimark-Sacker), theta = {t:g}")
+        for key, col in ends:
+            ax.loglog(x, [abs(c[key]) for c in pts], marker=marks[t], ms=4, color=col, lw=1)
     xs = np.array([0.2, 0.005])
-    ax.loglog(xs, 2.0 * xs**2, color="0.4", ls=":", label="slope 2: (1 - e)^2")
-    ax.set_xlabel("1 - e [-]")
-    ax.set_ylabel("relative gap, exact / small-angle - 1 [-]")
-    ax.set_title("Interval ends converge as e -> 1")
-    ax.legend(loc="lower right", fontsize=6.5)
+    ax.loglog(xs, 2.0 * xs**2, color="0.4", ls=":")
+    handles = [Line2D([], [], color="#1f77b4", lw=1, label="lower end (fold)"),
+               Line2D([], [], color="#d62728", lw=1, label="upper end (Neimark–Sacker)")]
+    handles += [Line2D([], [], color="0.4", ls="none", marker=marks[t], label=rf"$\theta$ = {t:g}°") for t in THETAS]
+    handles.append(Line2D([], [], color="0.4", ls=":", label=r"slope 2: $2(1 - e)^2$"))
+    ax.set_xlabel(r"$1 - e$ [-]")
+    ax.set_ylabel("relative gap, exact / small-angle − 1 [-]")
+    ax.set_title(r"Interval ends converge as $e \to 1$")
+    ax.legend(handles=handles, loc="upper left", fontsize=7)
 
     fig.suptitle("Exact rotational wedge (edges moving during the flight) vs the small-angle model of Section V",
-                 fontsize=11)
-    fig.tight_layout()
+                 fontsize=11, y=0.99)
+    fig.tight_layout(rect=(0, 0, 1, 0.94))
     out_dir = pathlib.Path(out_dir)
     png = _common.save_figure(fig, out_dir, "exact", fmt)
     saved = dict(data)

@@ -81,11 +81,11 @@ def _orbits():
                            _common.TWO_PI, _common.G)
     return [
         ("a", "(a) period-one orbit (10)-(12)", one, th, 2,
-         f"elastic fixed wedge, theta = {THETA_DEG:g} deg, E* = {ENERGY:.3g} J/kg"),
+         rf"elastic fixed wedge, $\theta$ = {THETA_DEG:g}°, $E^*$ = {ENERGY:.3g} J/kg"),
         ("b", "(b) period-two orbit (20)-(30)", two, th, 2,
-         f"actuated elastic wedge, theta = {THETA_DEG:g} deg, tau_1 = {TAU_1:g}"),
+         rf"actuated elastic wedge, $\theta$ = {THETA_DEG:g}°, $\tau_1$ = {TAU_1:g}"),
         ("c", "(c) rotational (2,1) orbit (46)-(53)", rot, np.deg2rad(r["theta_deg"]), 2,
-         f"rotational wedge, theta = {r['theta_deg']:g} deg, e = {r['e']:g}, A = {r['amplitude_deg']:g} deg"),
+         rf"rotational wedge, $\theta$ = {r['theta_deg']:g}°, $e$ = {r['e']:g}, $A$ = {r['amplitude_deg']:g}°"),
     ]
 
 
@@ -118,13 +118,14 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
             ax.plot(x[:1], y[:1], "o", color="k", ms=3.5)
         ax.plot([], [], "--", color="0.4", lw=0.8, label="second period (on top)")
         ax.set_aspect("equal")
-        ax.set_xlabel("horizontal position x [m]")
-        ax.set_ylabel("height above the vertex y [m]")
+        ax.set_xlabel("horizontal position $x$ [m]")
+        ax.set_ylabel("height above the vertex $y$ [m]")
         ax.set_title(f"{heading}\n{text}", fontsize=8.5)
-        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, fontsize=7)
+        # Below the axis label, the same distance under every panel whatever its height.
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, 0.0), borderaxespad=4.5, ncol=2, fontsize=7)
         ax.set_ylim(bottom=-0.02 * reach)
         data["panels"].append({
-            "panel": key, "description": text, "theta_deg": float(np.rad2deg(theta)),
+            "panel": key, "description": text.replace("$", "").replace("\\", ""), "theta_deg": float(np.rad2deg(theta)),
             "flight_times_s": times,
             "states": [{k: float(v) for k, v in s._asdict().items()} for s in states],
             "paths": [{"x": x, "y": y} for x, y in paths],

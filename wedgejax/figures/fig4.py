@@ -69,14 +69,14 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
     ax.axvline(THETA_CRITICAL_DEG, color="tab:red", ls="--", lw=1.2)
     ax.axvline(45.0, color="tab:blue", ls=":", lw=1.0)
     ax.set_yscale("log")
-    ax.set_xlabel("wedge angle theta [deg]")
-    ax.set_ylabel("normal-velocity ratio tau_1 = |V_n^r*| / |V_n^l*|  [-]")
+    ax.set_xlabel(r"impact angle $\theta$ [deg]")
+    ax.set_ylabel(r"normal-velocity ratio $\tau_1 = |V_n^{r*}|\,/\,|V_n^{l*}|$ [-]")
     ax.set_title("Fig. 4 — elastic period-two orbit: marginal (black), unstable (grey), no orbit (white)", fontsize=9)
     handles = [Patch(color="black", label="marginally stable"), Patch(facecolor="0.65", label="unstable"),
                Patch(facecolor="white", edgecolor="0.5", label="no orbit"),
                plt.Line2D([], [], color="tab:red", ls="--",
-                          label=f"theta = atan(sqrt(sqrt 5 - 2)) = {THETA_CRITICAL_DEG:.2f} deg"),
-               plt.Line2D([], [], color="tab:blue", ls=":", label="theta = 45 deg")]
+                          label=rf"$\theta = \arctan\sqrt{{\sqrt{{5}} - 2}}$ = {THETA_CRITICAL_DEG:.2f}°"),
+               plt.Line2D([], [], color="tab:blue", ls=":", label=r"$\theta$ = 45°")]
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3, fontsize=7)
     ax.set_xlim(0, 90)
     fig.tight_layout()

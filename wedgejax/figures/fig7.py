@@ -78,6 +78,7 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
     from wedgejax.orbits import rotational_minimum_amplitude
 
     fig, axes = plt.subplots(1, 2, figsize=(12.0, 4.8))
+    steps = _common.Steps("fig7", len(PANELS) * len(RESTITUTIONS))
     data = {"figure": "Fig. 7", "model": "rotational (small-amplitude, Section V)",
             "classes": {str(int(s)): LABELS[int(s)] for s in Stability},
             "units": {"theta": "deg", "amplitude": "deg"}, "panels": []}
@@ -125,20 +126,21 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
                 "traced_boundaries": None if traced is None else [
                     {"type": c["type"], "points_deg": _common.degrees(c["points"])} for c in traced],
             })
+            steps.step(f"({key}) e = {e:g}")
         ax.axvline(45.0, color="0.7", ls=":", lw=1.0)
         ax.set_xlim(0.0, 90.0)
         ax.set_ylim(0.0, a_max)
-        ax.set_xlabel("impact angle theta [deg]")
-        ax.set_ylabel("rotation amplitude A [deg]")
-        ax.set_title(f"Fig. 7({key}) — rotational (n, m) = ({n}, {m}) period-one orbit", fontsize=9.5)
+        ax.set_xlabel(r"impact angle $\theta$ [deg]")
+        ax.set_ylabel(r"vibration amplitude $A$ [deg]")
+        ax.set_title(f"Fig. 7({key}) — rotational $(n, m)$ = ({n}, {m}) period-one orbit", fontsize=9.5)
         data["panels"].append(entry)
     line = plt.Line2D
-    handles = [line([], [], color=c, lw=2, label=f"e = {e:g}") for e, c in zip(RESTITUTIONS, _common.E_COLOURS)]
+    handles = [line([], [], color=c, lw=2, label=f"$e$ = {e:g}") for e, c in zip(RESTITUTIONS, _common.E_COLOURS)]
     handles += [line([], [], color="k", lw=1.4, label="stable set (grid, shaded) and its boundary"),
-                line([], [], color="k", ls=":", lw=1.1, label="minimum amplitude (58)"),
-                line([], [], color="k", lw=4, alpha=0.3, label="stable sliver along (58), narrower than the grid"),
+                line([], [], color="k", ls=":", lw=1.1, label=r"minimum amplitude $A_{\min}$ (58)"),
+                line([], [], color="k", lw=4, alpha=0.3, label="stable only in a strip just above the dotted line, too thin to shade"),
                 line([], [], color="k", ls="--", dashes=(3, 2), lw=0.9, label="traced boundary (continuation)"),
-                line([], [], color="0.7", ls=":", label="theta = 45 deg (slice of Fig. 8(a), (d))")]
+                line([], [], color="0.7", ls=":", label=r"$\theta$ = 45° (the slice of Fig. 8(a), (d))")]
     fig.legend(handles=handles, loc="lower center", ncol=5, fontsize=7.5, bbox_to_anchor=(0.5, -0.06))
     fig.suptitle("Fig. 7 — stable sets (solid) and minimum amplitude (58) (dotted), exact Jacobian of (59)",
                  fontsize=10.5)

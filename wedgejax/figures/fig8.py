@@ -25,7 +25,7 @@ TITLE = "Fig. 8: square-wedge (1,1), (2,1), (3,1), (3,2), (4,2) orbits in (e, A)
 
 PANELS = (
     # key, n, m, amplitude range [deg]
-    ("a", 1, 1, 40.0),
+    ("a", 1, 1, 46.0),  # the region reaches A = 42.9 deg at e = 0.18
     ("b", 2, 1, 26.0),
     ("c", 3, 1, 23.0),
     ("d", 3, 2, 13.0),
@@ -61,6 +61,7 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
     axes = grid_axes.ravel()[:5]
     legend_ax = grid_axes.ravel()[5]
     legend_ax.axis("off")
+    steps = _common.Steps("fig8", len(PANELS))
     data = {"figure": "Fig. 8", "model": "rotational wedge at theta = 45 deg, rho = 1 (solid); band (43) (dotted)",
             "classes": {str(int(s)): LABELS[int(s)] for s in Stability},
             "units": {"e": "-", "amplitude": "deg"}, "e": e, "panels": []}
@@ -89,12 +90,12 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
         ax.plot(e_fine, high, ":", color="k", lw=1.4)
         ax.set_xlim(0, 1)
         ax.set_ylim(0, a_max)
-        ax.set_xlabel("coefficient of restitution e [-]")
-        ax.set_ylabel("rotation amplitude A [deg]")
+        ax.set_xlabel(r"coefficient of restitution $e$ [-]")
+        ax.set_ylabel(r"vibration amplitude $A$ [deg]")
         ratio = f"{2 * m - 1}:{2 * n - 2 * m + 1}"
         g = math.gcd(2 * m - 1, 2 * n - 2 * m + 1)
         printed = f"{(2 * m - 1) // g}:{(2 * n - 2 * m + 1) // g}"  # the paper prints lowest terms
-        ax.set_title(f"Fig. 8({key}) — (n, m) = ({n}, {m}), ({printed})", fontsize=10)
+        ax.set_title(f"Fig. 8({key}) — $(n, m)$ = ({n}, {m}), ({printed})", fontsize=10)
         stable_e = _common.true_range(e, stable.any(axis=1))
         data["panels"].append({
             "panel": key, "n": n, "m": m, "ratio": ratio, "period": 1 if n == 2 * m - 1 else 2,
@@ -110,14 +111,15 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
                 {"type": c["type"], "e": c["points"][:, 0], "amplitude_deg": _common.degrees(c["points"][:, 1])}
                 for c in traced],
         })
+        steps.step(f"({key}) (n, m) = ({n}, {m})")
     handles = [plt.Rectangle((0, 0), 1, 1, color="#9ecae1", ec="#08519c",
                              label="rotational actuation: stable (exact Jacobian)"),
-               plt.Line2D([], [], color="k", ls=":", lw=1.4, label="bouncing-ball band (43), sqrt(2) A -> A R*")]
+               plt.Line2D([], [], color="k", ls=":", lw=1.4, label=r"bouncing-ball band (43), $\sqrt{2}\,A \to A R^*$")]
     if not quick:
         handles.append(plt.Line2D([], [], color="#e6550d", ls="--", dashes=(3, 2), lw=0.9,
                                   label="traced boundary (continuation)"))
     legend_ax.legend(handles=handles, loc="center", fontsize=9, frameon=False,
-                     title="theta = 45 deg, rho = 1; the band (43)\nis the linear cartoon's (Fig. 5)")
+                     title="$\\theta$ = 45°, $\\rho$ = 1; the band (43)\nis the linear cartoon's (Fig. 5)")
     fig.suptitle("Fig. 8 — square wedge: rotational actuation (solid) against the bouncing-ball band (43) (dotted)",
                  fontsize=11)
     fig.tight_layout()

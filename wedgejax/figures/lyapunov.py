@@ -38,6 +38,7 @@ def compute(quick: bool) -> dict:
     data = {"e": E, "impacts": impacts, "transient": transient, "perturbation": 1e-6,
             "units": {"theta": "deg", "amplitude": "deg", "exponent": "per impact (natural log)"},
             "stability_classes": list(LABELS), "panels": []}
+    steps = _common.Steps("lyapunov", len(PANELS))
     for n, m, th_range, a_range in PANELS:
         theta = np.linspace(*th_range, nt)
         amp = np.linspace(*a_range, na)
@@ -58,6 +59,7 @@ def compute(quick: bool) -> dict:
             "positive_exponent_points": int(np.sum(exponent > 0.01)),
             "_escaped": escaped, "_stable": stable,
         })
+        steps.step(f"({n}, {m}) on {nt} x {na} points, {impacts} impacts each")
     return data
 
 
@@ -65,7 +67,7 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
     """Draw the two exponent maps and the agreement panel; save the data (JSON and CSV)."""
     data = compute(quick)
     plt = _common.pyplot()
-    from matplotlib.colors import TwoSlopeNorm
+    from matplotlib.colors import Normalize
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
@@ -73,7 +75,9 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
     finite = np.concatenate([np.asarray(p["exponent"])[np.isfinite(p["exponent"])] for p in data["panels"]])
     lo = min(float(finite.min()), -0.01) if finite.size else -1.0
     hi = max(float(finite.max()), 0.01) if finite.size else 1.0
-    norm = TwoSlopeNorm(vmin=lo, vcenter=0.0, vmax=hi)
+    # Symmetric about 0 (white), so that the colour bar is linear with evenly spaced ticks.
+    limit = max(-lo, hi)
+    norm = Normalize(vmin=-limit, vmax=limit)
     image = None
     csv_rows = []
     for ax, panel in zip(axes[:2], data["panels"]):
@@ -86,29 +90,29 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
             ax.contourf(theta, amp, escaped.T.astype(float), levels=[0.5, 1.5], colors="none", hatches=["////"])
         for line in _common.contour_lines(theta, amp, stable):
             ax.plot(line[:, 0], line[:, 1], color="k", lw=1.4)
-        ax.set_xlabel("impact angle theta [deg]")
-        ax.set_ylabel("rotation amplitude A [deg]")
+        ax.set_xlabel(r"impact angle $\theta$ [deg]")
+        ax.set_ylabel(r"vibration amplitude $A$ [deg]")
         kind = "period-one" if panel["period"] == 1 else "period-two"
-        ax.set_title(f"({panel['n']}, {panel['m']}) {kind}: largest exponent per impact", fontsize=9.5)
+        ax.set_title(f"$(n, m)$ = ({panel['n']}, {panel['m']}) {kind} orbit", fontsize=9.5)
         ax.legend(handles=[Line2D([], [], color="k", lw=1.4, label="stable (multipliers)"),
-                           Patch(facecolor="white", edgecolor="k", hatch="////", label="trajectory escaped"),
-                           Patch(facecolor="0.85", label="no orbit (blank)")], loc="upper left", fontsize=7)
+                           Patch(facecolor="0.85", edgecolor="k", hatch="////", label="trajectory escaped"),
+                           Patch(facecolor="0.85", edgecolor="0.6", label="no orbit (grey)")], loc="upper left", fontsize=7)
         tt, aa = np.meshgrid(theta, amp, indexing="ij")
         csv_rows.append((panel["n"], panel["m"], tt.ravel(), aa.ravel(), exponent.ravel(),
                          np.asarray(panel["predicted_stable"]).ravel()))
         predicted = np.asarray(panel["predicted_stable"])
         ok = np.isfinite(predicted) & np.isfinite(exponent)
-        axes[2].plot(predicted[ok], exponent[ok], "o", ms=3, label=f"({panel['n']}, {panel['m']}), stable points")
-    fig.colorbar(image, ax=axes[:2].tolist(), label="largest Lyapunov exponent per impact", shrink=0.9)
+        axes[2].plot(predicted[ok], exponent[ok], "o", ms=3, label=f"$(n, m)$ = ({panel['n']}, {panel['m']}), stable points")
+    fig.colorbar(image, ax=axes[:2].tolist(), label="largest Lyapunov exponent [per impact]", shrink=0.9)
     bx = axes[2]
     span = np.array([lo, 0.0])
-    bx.plot(span, span, "-", color="tab:red", lw=0.9, label="exponent = log(spectral radius) / k")
+    bx.plot(span, span, "-", color="tab:red", lw=0.9, label=r"exponent = $\ln(\max|\lambda|)\,/\,k$")
     bx.locator_params(axis="x", nbins=5)
-    bx.set_xlabel("log(spectral radius) / k from the Jacobian [per impact]")
+    bx.set_xlabel(r"$\ln(\max|\lambda|)\,/\,k$ from the Jacobian, $k$ impacts per period [per impact]")
     bx.set_ylabel("Lyapunov exponent from tangent propagation [per impact]")
     bx.set_title("stable orbits: two computations of one rate", fontsize=9.5)
     bx.legend(fontsize=7.5, loc="upper left")
-    fig.suptitle(f"Rotational wedge, e = {E:g}: Lyapunov exponents ({data['impacts']} impacts) and stability",
+    fig.suptitle(f"Rotational wedge, $e$ = {E:g}: Lyapunov exponents ({data['impacts']} impacts) and stability",
                  fontsize=10)
     paths = [_common.save_figure(fig, out_dir, "lyapunov", fmt), _common.save_json(data, out_dir, "lyapunov.json", 7)]
     paths.append(_common.save_csv(
