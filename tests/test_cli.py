@@ -205,3 +205,11 @@ def test_second_call_loads_the_compiled_programs_from_the_cache(tmp_path):
     off = subprocess.run(argv, capture_output=True, text=True, timeout=300,
                          env={**env, "WEDGEJAX_NO_CACHE": "1", "WEDGEJAX_CACHE_DIR": str(tmp_path / "off")})
     assert off.returncode == 0 and off.stdout == first.stdout and not (tmp_path / "off").exists()
+
+
+def test_a_file_in_the_way_of_the_partial_folder_is_one_line(tmp_path, capsys):
+    (tmp_path / "a.npz.partial").write_text("not a folder")
+    code, out, err = run(capsys, "sweep", "--theta", "20:40:2", "--amplitude", "5:10:2", "--out",
+                         str(tmp_path / "a.npz"), "--quiet")
+    assert code == 2 and err.count("\n") == 1 and "a.npz.partial" in err and "Traceback" not in err
+    assert not (tmp_path / "a.npz").exists()

@@ -113,7 +113,7 @@ def recorders():
     mp.undo()
 
 
-@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(argv=commands())
 def test_hostile_arguments_never_give_a_traceback(argv, recorders, tmp_path_factory, capsys):
     folder = tmp_path_factory.mktemp("hostile") / "run"

@@ -272,15 +272,17 @@ def add_model_arguments(parser: argparse.ArgumentParser, *, grids: bool = False,
     parser.add_argument("--omega", type=float, default=2.0 * math.pi,
                         help="drive frequency omega, rad/s (default: 2 pi)")
     parser.add_argument("--g", type=float, default=9.81, help="gravity, m/s^2")
+    parser.set_defaults(_model_arguments=True)  # for refuse_unused: these verbs speak this vocabulary
 
 
 def refuse_unused(args) -> None:
     """Raise :class:`UserError` for a typed option the chosen model ignores (``--theta`` of ``square``).
 
-    Run by :func:`wedgejax.cli.main` on every verb's arguments after parsing.
+    Run by :func:`wedgejax.cli.main` after parsing, on the verbs whose options come from
+    :func:`add_model_arguments` (other verbs check their own).
     """
     model = getattr(args, "model", None)
-    if model is None:
+    if model is None or not getattr(args, "_model_arguments", False):
         return
     fam = family(model)
     if not fam.uses_theta and given(getattr(args, "theta", None)):
