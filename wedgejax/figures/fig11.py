@@ -2,8 +2,12 @@
 
 The paper found these points by simulating small perturbations, "the Jacobian matrix ... being
 hard to calculate". Here the orbit is the steady state (46)-(51) with ``rho`` solved from the phase
-relation (52) and the drive phases (53) (:func:`wedgejax.orbits.rotational_orbit`), and its class
-comes from the exact Jacobian of the two-impact map by ``jax.jacfwd``: the filled regions. The
+relation (52) with the drive phases (53) on the paper's branch, continued through ``phi_r = 0``
+down to the fold of ``A(rho)`` (:mod:`wedgejax.amplitude_curve`, the default of
+:func:`wedgejax.orbits.rotational_orbit`), and its class comes from the exact Jacobian of the
+two-impact map by ``jax.jacfwd``: the filled regions. Dotted: the edge of the principal arccos of
+(53) (a phase through 0), where the old solve stopped; thin solid: the fold ``A_fold(theta)``, the
+existence edge. The
 perturbation check repeats the paper's method on a coarser grid with :mod:`wedgejax.simulate`:
 perturb the orbit by 1e-7, iterate the map 60 periods; points where the perturbation has shrunk
 are marked, as in the paper, and the right panel compares the fitted decay ratio per period
@@ -30,6 +34,21 @@ AMPLITUDE_RANGE = (3.5, 9.0)  # deg
 EXPERIMENT = (43.0, 7.45)  # (theta, A) [deg] of the lab run, Section VI
 PERTURBATION = 1e-7
 PERIODS = 60
+
+
+@functools.cache
+def _phase_kernel():
+    import jax
+
+    from wedgejax.amplitude_curve import paper_branch_fold
+    from wedgejax.orbits import rotational_orbit
+
+    def point(theta, e, amplitude):
+        orbit = rotational_orbit(N, M, theta, e, amplitude)
+        fold = paper_branch_fold("rotational", N, M, theta, e)[1]
+        return orbit.params.phi_right, orbit.params.phi_left, fold
+
+    return jax.jit(jax.vmap(point))
 
 
 @functools.cache
@@ -84,7 +103,8 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
     flat_amp = np.append(aa.ravel(), EXPERIMENT[1])
 
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(12.0, 5.0), gridspec_kw={"width_ratios": [1.35, 1]})
-    data = {"figure": "Fig. 11", "n": N, "m": M, "model": "rotational (small-amplitude, Section V), rho from (52)",
+    data = {"figure": "Fig. 11", "n": N, "m": M,
+            "model": "rotational (small-amplitude, Section V), rho from (52) on the paper's branch continued to the fold",
             "classes": {str(int(s)): LABELS[int(s)] for s in Stability},
             "units": {"theta": "deg", "amplitude": "deg"}, "theta_deg": theta_deg, "amplitude_deg": amp_deg,
             "perturbation": {"size": PERTURBATION, "periods": PERIODS, "theta_deg": p_theta, "amplitude_deg": p_amp},
@@ -99,6 +119,16 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
         lines = _common.contour_lines(theta_deg, amp_deg, stable)
         for line in lines:
             ax.plot(line[:, 0], line[:, 1], color=fill if e == 0.5 else "0.45", lw=1.3)
+        # phi_r = 0: where the principal arccos of (53) ends (the old solve's edge); the fold below it.
+        tg, ag = np.meshgrid(np.deg2rad(theta_deg), np.deg2rad(amp_deg), indexing="ij")
+        phi_r, phi_l, fold = _common.chunked(_phase_kernel(), (tg, np.full(tg.shape, e), ag))
+        principal = np.isfinite(phi_r) & (phi_r >= 0.0) & (phi_l >= 0.0)  # both edges decelerating
+        old_lines = _common.contour_lines(theta_deg, amp_deg, principal)
+        for line in old_lines:
+            ax.plot(line[:, 0], line[:, 1], ":", color="tab:blue" if e == 0.5 else "tab:cyan", lw=1.1)
+        fold_deg = np.rad2deg(fold[:, 0])
+        ax.plot(theta_deg, fold_deg, "-", color="tab:blue" if e == 0.5 else "tab:cyan", lw=0.7)
+        below_old = stable & ~principal
         traced = None
         if not quick:  # continuation costs seconds per plane: full resolution only
             traced = _common.traced_stable_boundaries(
@@ -135,6 +165,10 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
                 {"type": c["type"], "points_deg": _common.degrees(c["points"])} for c in traced],
             "stable_theta_range_deg": _common.true_range(theta_deg, stable.any(axis=1)),
             "stable_amplitude_range_deg": _common.true_range(amp_deg, stable.any(axis=0)),
+            "existence_edge_fold_deg": fold_deg,
+            "principal_branch_contours": old_lines,
+            "stable_points_with_negative_phi_r": int(below_old.sum()),
+            "stable_points": int(stable.sum()),
             "perturbation_points": {"theta_deg": tt[p_exists], "amplitude_deg": aa[p_exists],
                                     "decreased": decreased[p_exists], "decay_ratio": decay[p_exists],
                                     "spectral_radius": radius[p_exists]},
@@ -150,6 +184,9 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
     ax.plot(*EXPERIMENT, "s", ms=8, mfc="white", mec="k", mew=1.3)
     handles.append(plt.Line2D([], [], marker="s", ls="", mfc="white", mec="k", ms=7,
                               label=f"experiment: theta ~ {EXPERIMENT[0]:g} deg, A = {EXPERIMENT[1]:g} deg"))
+    handles.append(plt.Line2D([], [], color="tab:blue", ls=":",
+                              label="a phase = 0: end of the principal arccos (53), the old limit"))
+    handles.append(plt.Line2D([], [], color="tab:blue", lw=0.7, label="fold of A(rho): existence edge"))
     if not quick:
         handles.append(plt.Line2D([], [], color="tab:red", ls="--", dashes=(3, 2),
                                   label="traced boundary (continuation)"))
