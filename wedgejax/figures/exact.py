@@ -219,9 +219,7 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
     ticks = [0.5, 1, 2, 5, 10, 20]
     ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
     ax.minorticks_off()
-    ax.set_xlabel(r"stable vibration amplitudes $A$ [deg]")
-    ax.legend(handles=[Patch(facecolor="0.5", alpha=0.45, hatch="//", edgecolor="0.5", label="small-angle model"),
-                       Patch(facecolor="0.5", alpha=0.9, label="exact model")], loc="upper right", fontsize=7.5)
+    ax.set_xlabel(r"stable vibration amplitudes $A$ [deg] (hatched: small-angle model, solid: exact)")
     ax.set_title("Stable intervals of $A$, both models")
 
     # Fig. 7(a)-like stable sets: the exact one filled, the small-angle one outlined.
@@ -250,7 +248,7 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
                        Line2D([], [], color="0.3", ls="--", label="small-angle model: boundary"),
                        Line2D([], [], color="0.3", ls=":", label=r"minimum amplitude $A_{\min}$ (58)"
                               "\n(thin stable strips along it not drawn)")],
-              loc="upper left", fontsize=7)
+              loc="lower right", fontsize=7)
 
     # Convergence as e -> 1: colour = which end, marker = theta.
     ax = axes[1, 2]

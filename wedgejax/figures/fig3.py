@@ -122,7 +122,7 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
         ax.set_ylabel("height above the vertex $y$ [m]")
         ax.set_title(f"{heading}\n{text}", fontsize=8.5)
         # Below the axis label, the same distance under every panel whatever its height.
-        ax.legend(loc="upper center", bbox_to_anchor=(0.5, 0.0), borderaxespad=4.5, ncol=2, fontsize=7)
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, 0.0), borderaxespad=5.5, ncol=2, fontsize=7)
         ax.set_ylim(bottom=-0.02 * reach)
         data["panels"].append({
             "panel": key, "description": text.replace("$", "").replace("\\", ""), "theta_deg": float(np.rad2deg(theta)),

@@ -78,13 +78,14 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
     from wedgejax.orbits import rotational_minimum_amplitude
 
     fig, axes = plt.subplots(1, 2, figsize=(12.0, 4.8))
-    steps = _common.Steps("fig7", len(PANELS) * len(RESTITUTIONS))
+    steps = _common.Steps("fig7", len(PANELS) * (1 + len(RESTITUTIONS)))
     data = {"figure": "Fig. 7", "model": "rotational (small-amplitude, Section V)",
             "classes": {str(int(s)): LABELS[int(s)] for s in Stability},
             "units": {"theta": "deg", "amplitude": "deg"}, "panels": []}
     for (key, n, m, a_max), ax in zip(PANELS, axes):
         theta_deg, amp_deg = grids(quick, a_max)
         atlas = panel(n, m, theta_deg, amp_deg)
+        steps.step(f"({key}) atlas of {theta_deg.size} x {len(RESTITUTIONS)} x {amp_deg.size} points")
         entry = {"panel": key, "n": n, "m": m, "theta_deg": theta_deg, "amplitude_deg": amp_deg, "curves": []}
         i45 = int(np.argmin(np.abs(theta_deg - 45.0)))
         for j, (e, colour) in enumerate(zip(RESTITUTIONS, _common.E_COLOURS)):
