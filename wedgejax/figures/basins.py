@@ -142,13 +142,19 @@ def compute(quick: bool) -> dict:
     data = {"theta_deg": THETA_DEG, "e": E, "g_m_per_s2": G_TABLE, "r_star_m": R_STAR, "impacts": IMPACTS,
             "phase_offsets_rad": phases, "velocity_offsets_relative": velocities,
             "labels": {str(int(c)): c.name.lower() for c in Label}, "orbits": []}
+
+    def amplitudes(main_amp, table_amps):
+        return (main_amp,) if quick else (main_amp,) + tuple(a for a in table_amps if a != main_amp)
+
+    steps = _common.Steps("basins", sum(len(amplitudes(*v)) for v in ORBITS.values()))
     for (n, m), (main_amp, table_amps) in ORBITS.items():
         entry = {"n": n, "m": m, "period": 1 if n == 2 * m - 1 else 2, "table": []}
-        amps = (main_amp,) if quick else (main_amp,) + tuple(a for a in table_amps if a != main_amp)
-        for amp in amps:
+        for amp in amplitudes(main_amp, table_amps):
+            what = f"({n}, {m}) basin at A = {amp:g} deg on {nx} x {ny} launches"
             orbit, omega = matched_orbit(n, m, amp)
             if not bool(orbit.exists):
                 entry["table"].append({"amplitude_deg": amp, "exists": False})
+                steps.step(what + ": no orbit")
                 continue
             theta = math.radians(THETA_DEG)
             if n == 2 * m - 1:  # check omega against the closed form (57)
@@ -185,6 +191,7 @@ def compute(quick: bool) -> dict:
                 entry["main"] = dict(row, label_rle=_common.encode_rows(label),
                                      label_rle_layout="one row per velocity offset, value*count runs along the phase")
                 entry["_label"] = label
+            steps.step(what)
         data["orbits"].append(entry)
     one, two = (o["main"] for o in data["orbits"])
     data["comparison"] = {
