@@ -114,8 +114,8 @@ def main(argv=None) -> int:
         return 2
     prog = f"wedgejax {args.verb}"
     try:
+        _prepare_jax()  # before any family is looked up: their modules import JAX
         refuse_unused(args)
-        _prepare_jax()
         return int(args.func(args) or 0)
     except UserError as err:
         print(f"{prog}: error: {err}", file=sys.stderr)

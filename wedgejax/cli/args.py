@@ -59,46 +59,30 @@ STATE_UNITS = {"vr": "m/s (v_r / cos theta)", "vn": "m/s (v_n / sin theta)", "r"
 # ----------------------------------------------------------------------------------------
 
 
-class _Family(NamedTuple):
-    """What the command line needs of a model family (the fields of ``wedgejax.registry.Family``)."""
-
-    name: str
-    cli_amplitude_unit: str  # "deg" or "m"
-    uses_theta: bool
-
-    @property
-    def amplitude_key(self) -> str:
-        return f"amplitude_{self.cli_amplitude_unit}"
-
-    def to_internal(self, value):
-        import numpy as np
-
-        return np.deg2rad(value) if self.cli_amplitude_unit == "deg" else np.asarray(value, dtype=float)
-
-    def from_internal(self, value):
-        import numpy as np
-
-        return np.rad2deg(value) if self.cli_amplitude_unit == "deg" else np.asarray(value, dtype=float)
-
-
-_FAMILIES = {
-    "rotational": _Family("rotational", "deg", True),
-    "linear": _Family("linear", "m", True),
-    "square": _Family("square", "m", False),
-    "exact": _Family("exact", "deg", True),
-}
-
-
 def family(model: str):
-    """Return the model family named ``model`` (its amplitude unit, whether it uses theta, conversions).
+    """Return the orbit family ``model`` of :mod:`wedgejax.registry` (amplitude unit, whether it uses
+    theta, conversions), for the wedge families these verbs compute with.
 
-    :class:`UserError` naming the valid models for an unknown name. Every test of a model's name in
-    the command line goes through here.
+    :class:`UserError` naming the valid names for an unknown one, or for a family that is not a
+    wedge (the ball: see ``wedgejax branch`` and ``wedgejax orbits``). Every test of a model's name
+    in these verbs goes through here. Imports the family's module (JAX): call it after parsing.
     """
-    families = _FAMILIES
-    if model not in families:
-        raise UserError(f"unknown model {model!r}; choose one of: {', '.join(families)}")
-    return families[model]
+    from .. import registry
+
+    wedges = [name for name in registry.names() if _is_wedge(registry, name)]
+    if model not in registry.names():
+        raise UserError(f"unknown model {model!r}; choose one of: {', '.join(wedges)}")
+    fam = registry.get(model)
+    if fam.indices != "wedge":
+        raise UserError(f"--model {model}: not a wedge; this verb takes one of: {', '.join(wedges)}")
+    return fam
+
+
+def _is_wedge(registry, name: str) -> bool:
+    try:
+        return registry.get(name).indices == "wedge"
+    except (ValueError, ImportError):
+        return False
 
 
 def amplitude_unit(model: str) -> str:
