@@ -147,10 +147,14 @@ def test_rotational_period_one_at_30_degrees(report):
 
 
 def test_boundaries_agree_with_bisection_on_the_schur_cohn_class(report):
-    """Relative accuracy 1e-10 against an independent locator (the core's class, bisected)."""
+    """Relative accuracy 1e-13 against an independent locator (the core's class, bisected to rounding).
+
+    This is the one accuracy figure the README, ``wedgejax boundary --help`` and docs/boundaries.md
+    state for located boundaries.
+    """
     for b in report.boundaries[1:]:
         ref = bisect_class_change(b.value * (1 - 1e-4), b.value * (1 + 1e-4))
-        assert abs(b.value - ref) <= 1e-10 * ref
+        assert abs(b.value - ref) <= 1e-13 * ref
 
 
 def test_multipliers_cross_where_the_type_says(report):

@@ -34,13 +34,14 @@ import numpy as np
 import optax
 
 from .boundary import (
-    MARGINS,
+    BOUNDARY_TYPES,
     TWO_PI,
     evaluate,
     existence_margin,
     find_boundaries,
     locate,
     make_point,
+    margin_index,
     plane_frame,
     point_polynomial,
 )
@@ -248,8 +249,12 @@ def observe_intervals(model: str, n: int, m: int, thetas, e: float, *, amplitude
 
 
 def _endpoints_at(model, n, m, observations, e, amplitude_range, omega, g, samples):
-    """Return guesses (N, 2), margin indices (N, 2) and weights (N, 2) of the observed endpoints at ``e``."""
-    guesses, kinds, weights = [], [], []
+    """Return guesses (N, 2), margin indices (N, 2), weights (N, 2) and the endpoints' types at ``e``.
+
+    A branch point is located with the fold margin (:func:`wedgejax.boundary.margin_index`) but keeps
+    its own type name.
+    """
+    guesses, kinds, weights, names = [], [], [], []
     for theta, a_low, a_high in observations:
         rep = find_boundaries(model, n, m, theta=theta, e=e, lo=amplitude_range[0], hi=amplitude_range[1],
                               omega=omega, g=g, samples=samples)
@@ -261,14 +266,15 @@ def _endpoints_at(model, n, m, observations, e, amplitude_range, omega, g, sampl
         row_g, row_k, row_w = [], [], []
         for end in (lo, hi):
             match = [b for b in rep.boundaries if b.value == end]
-            usable = bool(match) and match[0].type in MARGINS
+            usable = bool(match) and match[0].type in BOUNDARY_TYPES
             row_g.append(end)
-            row_k.append(MARGINS.index(match[0].type) if usable else 0)
+            row_k.append(margin_index(match[0].type) if usable else 0)
+            names.append(match[0].type if usable else "scan")
             row_w.append(1.0 if usable else 0.0)  # an interval cut by the range's edge says nothing
         guesses.append(row_g)
         kinds.append(row_k)
         weights.append(row_w)
-    return np.array(guesses), np.array(kinds), np.array(weights)
+    return np.array(guesses), np.array(kinds), np.array(weights), names
 
 
 @partial(jax.jit, static_argnames=("model", "n", "m"))
@@ -348,7 +354,7 @@ def calibrate(model: str, n: int, m: int, observations, *, e0: float = 0.5, ampl
     observed = jnp.asarray([[o[1], o[2]] for o in obs])
     e, history, kinds_seen = float(e0), [], None
     for _ in range(max_stages):
-        guesses, kinds, weights = _endpoints_at(model, n, m, obs, e, amplitude_range, omega, g, samples)
+        guesses, kinds, weights, names = _endpoints_at(model, n, m, obs, e, amplitude_range, omega, g, samples)
         if not np.any(weights):
             raise ValueError("no observed endpoint is a stability boundary inside amplitude_range")
         if kinds_seen is not None and np.array_equal(kinds, kinds_seen):
@@ -360,7 +366,7 @@ def calibrate(model: str, n: int, m: int, observations, *, e0: float = 0.5, ampl
         history += hist
         e = float(jax.nn.sigmoid(z))
     predicted = [(o[0], float(a[i, 0]), float(a[i, 1])) for i, o in enumerate(obs)]
-    types = [(MARGINS[kinds_seen[i, 0]], MARGINS[kinds_seen[i, 1]]) for i in range(len(obs))]
+    types = [(names[2 * i], names[2 * i + 1]) for i in range(len(obs))]
     return CalibrationResult(e, value, np.asarray(history), len(history), predicted, types)
 
 
