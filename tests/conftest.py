@@ -1,10 +1,14 @@
 """Test configuration: float64 everywhere (stability is decided near |lambda| = 1)."""
 
+import os
+
 import jax
 import numpy as np
 import pytest
 
 jax.config.update("jax_enable_x64", True)
+# The command line's persistent compilation cache stays out of the tests (they test it explicitly).
+os.environ.setdefault("WEDGEJAX_NO_CACHE", "1")
 
 
 def central_difference_jacobian(f, x, h=1e-6):
