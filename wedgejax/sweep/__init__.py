@@ -8,46 +8,41 @@
 * :mod:`~wedgejax.sweep.progress`: the package's progress bar.
 """
 
-from . import engine as engine
-from . import family as family
-from . import progress as progress
-from . import store as store
-from .engine import ALIGN as ALIGN
-from .engine import _effective_chunk as _effective_chunk
-from .engine import _executable as _executable
-from .engine import _Grid as _Grid
-from .engine import map_grid as map_grid
-from .family import STATE_AUTO_LIMIT as STATE_AUTO_LIMIT
-from .family import _check as _check
-from .family import _point_function as _point_function
-from .family import amplitude_unit as amplitude_unit
-from .family import model_names as model_names
-from .family import summary as summary
-from .family import sweep as sweep
-from .family import sweep_key as sweep_key
-from .progress import Progress as Progress
-from .progress import bar as bar
-from .store import AXES as AXES
-from .store import FORMAT as FORMAT
-from .store import FORMAT_VERSION as FORMAT_VERSION
-from .store import MEMORY_FRACTION as MEMORY_FRACTION
-from .store import STATE_COMPONENTS as STATE_COMPONENTS
-from .store import Atlas as Atlas
-from .store import AtlasFile as AtlasFile
-from .store import ChunkStore as ChunkStore
-from .store import SweepError as SweepError
-from .store import atomic_write as atomic_write
-from .store import available_memory as available_memory
-from .store import check_memory as check_memory
-from .store import load as load
-from .store import load_atlas as load_atlas
-from .store import save_atlas as save_atlas
+import importlib
 
+# name -> submodule that defines it; imported on first use (PEP 562), so that the progress bar
+# (``wedgejax.sweep.progress``) and the command line's --help do not import JAX.
+_EXPORTS = {
+    "ALIGN": "engine", "_effective_chunk": "engine", "_executable": "engine", "_Grid": "engine", "map_grid": "engine",
+    "STATE_AUTO_LIMIT": "family", "_check": "family", "_point_function": "family", "amplitude_unit": "family",
+    "model_names": "family", "summary": "family", "sweep": "family", "sweep_key": "family",
+    "Progress": "progress", "bar": "progress",
+    "AXES": "store", "FORMAT": "store", "FORMAT_VERSION": "store", "MEMORY_FRACTION": "store",
+    "STATE_COMPONENTS": "store", "Atlas": "store", "AtlasFile": "store", "ChunkStore": "store", "SweepError": "store",
+    "atomic_write": "store", "available_memory": "store", "check_memory": "store", "load": "store",
+    "load_atlas": "store", "save_atlas": "store",
+}
 # The private names of the one-module sweep.py, for the scripts that used them (reading only:
 # the memory check looks ``available_memory`` up in :mod:`wedgejax.sweep.store`).
-_Progress = Progress
-_ChunkStore = ChunkStore
-_available_memory = available_memory
+_ALIASES = {"_Progress": ("progress", "Progress"), "_ChunkStore": ("store", "ChunkStore"),
+            "_available_memory": ("store", "available_memory")}
+_SUBMODULES = ("engine", "family", "progress", "store")
+
+
+def __getattr__(name: str):
+    if name in _SUBMODULES:
+        return importlib.import_module(f".{name}", __name__)
+    if name in _EXPORTS or name in _ALIASES:
+        module, attr = _ALIASES.get(name, (_EXPORTS.get(name), name))
+        value = getattr(importlib.import_module(f".{module}", __name__), attr)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'wedgejax.sweep' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS) | set(_ALIASES) | set(_SUBMODULES))
+
 
 __all__ = ["Atlas", "AtlasFile", "SweepError", "amplitude_unit", "atomic_write", "check_memory", "load",
            "load_atlas", "map_grid", "save_atlas", "summary", "sweep", "sweep_key"]
