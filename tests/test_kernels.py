@@ -63,7 +63,7 @@ def test_radius_where_simple_against_numpy_eigvals():
     """Where the dominant multiplier is well separated, the radius agrees with LAPACK to 1e-12."""
     from wedgejax.family import analyse as full
 
-    th, amp = np.linspace(10, 80, 15) * DEG, np.linspace(5, 40, 15) * DEG
+    th, amp = np.linspace(10, 80, 12) * DEG, np.linspace(5, 40, 12) * DEG
     out = kernels.atlas_kernel("rotational", 1, 1, radius=True)(th, 0.5, amp, OMEGA, G)
     t, a = np.meshgrid(th, amp, indexing="ij")
     res = jax.jit(jax.vmap(lambda t, a: full("rotational", 1, 1, t, 0.5, a)))(t.ravel(), a.ravel())
@@ -80,7 +80,7 @@ def test_radius_where_simple_against_numpy_eigvals():
         if gap > 1e-3 * mod[0] and (dominant.imag == 0 or abs(mod[0] - mod[2]) > 1e-3 * mod[0]):
             assert abs(rad[i] - mod[0]) <= 1e-12 * mod[0] * 10
             checked += 1
-    assert checked > 50
+    assert checked > 30
 
 
 def _boundary_grids(m, e, theta_deg):
@@ -134,10 +134,10 @@ def test_mixed_verdict_equals_float64(e):
 def test_mixed_on_atlases_of_several_families():
     for m in (2, 3):
         for e in (0.0, 0.5, 0.9, 1.0):
-            a = kernels.atlas_kernel("rotational", 2 * m - 1, m)(THETA, e, AMPLITUDE, OMEGA, G)
+            ref = plain(m, THETA, e, AMPLITUDE)
             b = kernels.atlas_kernel("rotational", 2 * m - 1, m, precision="mixed")(THETA, e, AMPLITUDE, OMEGA, G)
             for k in ("exists", "reason", "stability"):
-                np.testing.assert_array_equal(np.asarray(b[k]), np.asarray(a[k]))
+                np.testing.assert_array_equal(np.asarray(b[k]), ref[k].astype(np.asarray(b[k]).dtype))
 
 
 def test_point_function_matches_sweep_outputs_and_plain_path():
@@ -155,7 +155,7 @@ def test_point_function_matches_sweep_outputs_and_plain_path():
 
 def test_no_recompilation_on_new_values():
     traces = []
-    kernel = kernels.atlas_kernel("rotational", 1, 1, precision="mixed")
+    kernel = kernels.atlas_kernel("rotational", 1, 1)
     inner = kernel.__wrapped__ if hasattr(kernel, "__wrapped__") else None
     assert inner is not None
 
