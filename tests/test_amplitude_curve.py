@@ -34,6 +34,11 @@ FOLD = jax.jit(ac.paper_branch_fold, static_argnums=(0, 1, 2))
 TURNING = jax.jit(ac.turning_points, static_argnums=(0, 1, 2))
 STABILITY = jax.jit(orbit_stability)
 JACOBIAN = jax.jit(jacobian)
+FIND = jax.jit(jax.vmap(lambda params, seed: ob.find_orbit(params, seed, 2)))
+TIED_RESIDUAL = jax.jit(lambda x, params: ob.orbit_residual(x, params, 2, True))
+RETURN_MAP = jax.jit(lambda x, orbit: return_map(orbit)(x))
+RHO = jax.jit(lambda a: ac.paper_branch_rho("rotational", 2, 1, 43 * DEG, 0.5, a)[0])
+FOLD_AMPLITUDE = jax.jit(lambda theta: ac.paper_branch_fold("rotational", 2, 1, theta, 0.5)[1])
 
 
 def residuals(orbits):
@@ -104,12 +109,10 @@ def test_orbits_on_the_amplitude_curve_are_fixed_points_found_by_newton_on_the_m
     assert np.max(residuals(orbits)) < 1e-10
     phases = np.asarray(orbits.state.phase)
     assert (phases < 0).any() and (phases > 0).any()  # both signs of phi_r occur on the curve
-    for i in range(rho.size):
-        orbit = jax.tree_util.tree_map(lambda v: v[i], orbits)
-        seed = orbit.state._replace(vn=orbit.state.vn * (1 + 1e-4), phase=orbit.state.phase + 1e-4)
-        found = ob.find_orbit(orbit.params, seed, 2)
-        assert bool(found.exists)
-        np.testing.assert_allclose(np.asarray(found.flight_times), np.asarray(orbit.flight_times), rtol=1e-9)
+    seeds = orbits.state._replace(vn=orbits.state.vn * (1 + 1e-4), phase=orbits.state.phase + 1e-4)
+    found = FIND(orbits.params, seeds)
+    assert np.all(np.asarray(found.exists))
+    np.testing.assert_allclose(np.asarray(found.flight_times), np.asarray(orbits.flight_times), rtol=1e-9)
 
 
 def test_every_root_of_all_period_two_is_an_orbit_and_none_is_missed():
@@ -150,7 +153,7 @@ def test_fold_of_the_amplitude_curve_is_a_fold_of_the_orbit_equations(kind):
         2, 1, jnp.array([theta]), jnp.array([e]), jnp.array([amp_f]), OMEGA, G, jnp.array([rho_f])))
     assert bool(orbit.exists) and residuals(jax.tree_util.tree_map(lambda v: v[None], orbit))[0] < 1e-10
     x0 = np.asarray(orbit.state.vector())
-    tied = central_difference_jacobian(lambda x: ob.orbit_residual(jnp.asarray(x), orbit.params, 2, True), x0)
+    tied = central_difference_jacobian(lambda x: TIED_RESIDUAL(jnp.asarray(x), orbit.params), x0)
     s = np.linalg.svd(tied, compute_uv=False)
     assert s[-1] < 1e-6 * s[0]
     # Away from the fold the equations are regular.
@@ -158,13 +161,13 @@ def test_fold_of_the_amplitude_curve_is_a_fold_of_the_orbit_equations(kind):
         2, 1, jnp.array([theta]), jnp.array([e]), jnp.array([1.1 * amp_f]), OMEGA, G,
         jnp.asarray(ac.paper_branch_rho(kind, 2, 1, theta, e, 1.1 * amp_f)[0])[None]))
     s_far = np.linalg.svd(central_difference_jacobian(
-        lambda x: ob.orbit_residual(jnp.asarray(x), far.params, 2, True), np.asarray(far.state.vector())),
+        lambda x: TIED_RESIDUAL(jnp.asarray(x), far.params), np.asarray(far.state.vector())),
         compute_uv=False)
     assert s_far[-1] > 1e-3 * s_far[0]
     if kind == "linear":
         lam = np.asarray(STABILITY(orbit).multipliers)
         assert np.min(np.abs(lam - 1.0)) < 1e-6
-        fd = central_difference_jacobian(return_map(orbit), x0)
+        fd = central_difference_jacobian(lambda x: RETURN_MAP(jnp.asarray(x), orbit), x0)
         assert np.min(np.abs(np.linalg.eigvals(fd) - 1.0)) < 1e-5
 
 
@@ -181,7 +184,7 @@ def test_stable_orbit_below_the_old_arccos_edge_at_43_degrees():
     c_r = arguments("rotational", rho, 43 * DEG, 0.5, 7.35 * DEG)[0]
     assert 1 - 1e-3 < c_r < 1
     jac = np.asarray(JACOBIAN(orbit))
-    fd = central_difference_jacobian(return_map(orbit), np.asarray(orbit.state.vector()), h=1e-6)
+    fd = central_difference_jacobian(lambda x: RETURN_MAP(jnp.asarray(x), orbit), np.asarray(orbit.state.vector()))
     np.testing.assert_allclose(jac, fd, rtol=1e-6, atol=1e-6 * np.abs(jac).max())
     assert np.max(np.abs(np.linalg.eigvals(fd))) < 1
     assert STABILITY_LABELS[int(STABILITY(orbit).stability)] == "stable"
@@ -232,12 +235,7 @@ def test_new_rho_equals_the_old_solve_on_the_principal_branch():
 
 
 def test_rho_is_differentiable_by_the_implicit_function_theorem():
-    def rho_of(amplitude):
-        return ac.paper_branch_rho("rotational", 2, 1, 43 * DEG, 0.5, amplitude)[0]
-
-    def fold_amplitude(theta):
-        return ac.paper_branch_fold("rotational", 2, 1, theta, 0.5)[1]
-
+    rho_of, fold_amplitude = RHO, FOLD_AMPLITUDE
     a, h = 7.6 * DEG, 1e-6
     grad = float(jax.jit(jax.grad(rho_of))(a))
     fd = (float(rho_of(a + h)) - float(rho_of(a - h))) / (2 * h)

@@ -200,6 +200,16 @@ def _root_in(f, lo, hi, x0, steps: int, increasing: bool = True):
     return jax.lax.custom_root(f, root, lambda g, guess: guess, tangent_solve)
 
 
+def _first(mask: Array) -> Array:
+    """Return the index of the first True of ``mask`` (its length if none).
+
+    A plain min-reduction: ``argmax`` is a two-operand reduction that XLA's CPU backend does not
+    vectorise, and it cost more than the whole tabulation under ``vmap``.
+    """
+    idx = jnp.arange(mask.shape[-1])
+    return jnp.min(jnp.where(mask, idx, mask.shape[-1]), axis=-1)
+
+
 def _parabola_vertex(t0, t1, t2, f0, f1, f2):
     """Return the abscissa of the vertex of the parabola through three points (NaN if degenerate)."""
     d0, d2 = t0 - t1, t2 - t1
@@ -296,7 +306,7 @@ def paper_branch(kind: str, n: int, m: int, theta, e, omega=TWO_PI, g=STANDARD_G
     count = nodes.shape[0]
     # The first node after which 1/A decreases: the fold is between its neighbours.
     falls = jnp.concatenate([values[1:] < values[:-1], jnp.array([True])])
-    j = jnp.argmax(falls)
+    j = _first(falls)
     t_ext = jnp.concatenate([jnp.zeros(1, dtype), nodes, jnp.ones(1, dtype)])
     v_ext = jnp.concatenate([jnp.zeros(1, dtype), values, jnp.zeros(1, dtype)])
     lo, mid, hi = t_ext[j], t_ext[j + 1], t_ext[j + 2]
@@ -354,7 +364,7 @@ def paper_branch_rho(kind: str, n: int, m: int, theta, e, amplitude, omega=TWO_P
     b = _inverse_amplitude_of_t(kind, n, m, theta, e, omega, g, pb.side)
     target = 1.0 / amplitude
     above = pb.b_fold >= target
-    i = jnp.clip(jnp.argmax(pb.values >= target), 1, pb.values.shape[0] - 1)
+    i = jnp.clip(_first(pb.values >= target), 1, pb.values.shape[0] - 1)
     lo, hi = pb.nodes[i - 1], pb.nodes[i]
     v_lo, v_hi = pb.values[i - 1], pb.values[i]
     guess = lo + (target - v_lo) / (v_hi - v_lo) * (hi - lo)
