@@ -229,10 +229,7 @@ def test_inadmissible_flights_have_codes_not_numbers():
     assert int(step(approaching, p, jnp.int32(0)).reason) == Reason.NOT_LEAVING
     nan = approaching._replace(vr=jnp.asarray(jnp.nan))
     assert int(step(nan, p, jnp.int32(0)).reason) == Reason.NOT_FINITE
-    # e = 0: the ball leaves the edge with no relative normal velocity (it would ride on it).
-    p0 = p._replace(e=jnp.asarray(0.0))
-    out = step(_leaving_state(theta, amplitude, phase, r, 1.0), p0, jnp.int32(0))
-    assert int(out.reason) == Reason.NOT_LEAVING and abs(float(out.leaving_speed)) < 1e-12
+    # e = 0 (no relative normal speed after the impact): see test_plastic_impact_....
 
 
 # ----------------------------------------------------------------------------------------
@@ -477,3 +474,101 @@ def test_figure_quick_writes_the_comparison_and_its_data(tmp_path):
         for model in ("small_amplitude", "exact"):
             (lo, hi), = [(iv["lo_deg"], iv["hi_deg"]) for iv in r[model]]
             assert a_min <= lo < hi
+
+
+# ----------------------------------------------------------------------------------------
+# Period-two orbits (Fig. 11) and the plastic impact (e = 0).
+# ----------------------------------------------------------------------------------------
+
+analyse_exact = jax.jit(wj.analyse, static_argnums=(0, 1, 2))  # compiled once per (model, n, m)
+orbit_jacobian = jax.jit(wj.jacobian)  # the small-amplitude return map's (as in the determinant test)
+
+
+def two_impacts(x, p):
+    return np.asarray(ex.iterate_exact(State.from_vector(jnp.asarray(x)), p, 2)[0].vector())
+
+
+def test_period_two_orbit_is_a_fixed_point_of_the_exact_map_with_its_multipliers():
+    # The experiment's point (Section VI-B): theta = 43 deg, e = 0.5, A = 7.45 deg.
+    theta, e, amplitude = 43 * DEG, 0.5, 7.45 * DEG
+    a = analyse_exact("exact", 2, 1, theta, e, amplitude)
+    small = small_orbit(2, 1, theta, e, amplitude)
+    assert bool(a.exists) and bool(small.exists)
+    p, x = a.orbit.params, np.asarray(a.state.vector())
+    back = two_impacts(x, p)
+    np.testing.assert_allclose(wrapped(back - x), 0.0, atol=1e-10 * (1 + np.abs(x).max()))
+    # mu = 0 at both impacts: the edge hit is at theta (the geometric angle at the impact point).
+    first = step(a.state, p, jnp.int32(0))
+    second = step(first.state, p, jnp.int32(1))
+    assert int(first.reason) == int(second.reason) == Reason.OK
+    assert abs(float(first.mu)) < 1e-12 and abs(float(second.mu)) < 1e-12
+    # The exact two-impact Jacobian (jacfwd through the IFT) against central differences of the map.
+    jac = np.asarray(jac_two(jnp.asarray(x), p))
+    fd = np.empty((4, 4))
+    for i in range(4):
+        h = 1e-6 * max(1.0, abs(x[i]))
+        dx = np.eye(4)[i] * h
+        fd[:, i] = wrapped(two_impacts(x + dx, p) - two_impacts(x - dx, p)) / (2 * h)
+    np.testing.assert_allclose(jac, fd, atol=1e-6 * np.abs(jac).max())
+    z = np.linalg.eigvals(fd)
+    np.testing.assert_allclose(np.sort_complex(np.asarray(a.multipliers)), np.sort_complex(z), atol=1e-5)
+    # mu = 0 at the steady impacts puts the edges at theta there, so the small-amplitude orbit is an
+    # orbit of the exact map (a theorem, docs/exact.md): the same state; the multipliers differ.
+    np.testing.assert_allclose(x, np.asarray(small.state.vector()), rtol=1e-12, atol=1e-12)
+    rho_exact, rho_small = np.abs(z).max(), np.abs(np.linalg.eigvals(np.asarray(orbit_jacobian(small)))).max()
+    assert rho_exact < 1.0 and rho_small < 1.0 and rho_small - rho_exact > 0.2  # both stable
+
+
+def test_period_two_multipliers_converge_to_the_small_amplitude_ones_where_the_edges_rest_at_impact():
+    # The two maps differ only through the edges' angular velocity at the steady impacts,
+    # mu_dot* = A omega cos(phi*) (mu* = 0): a perturbed impact time moves the edge by mu_dot* d tau.
+    # At theta = 45 deg (rho = 1, V_n^r = V_n^l = V) eq. (53) gives A cos(phi*) = (1 - e)/(1 + e) K:
+    # the Jacobians agree at e = 1 and their gap is first order in 1 - e (A fixed: it is not the
+    # small parameter).
+    theta, amplitude = 45 * DEG, 6 * DEG
+    gaps, mult_gaps = [], []
+    for one_minus_e in (0.02, 0.01, 0.005, 0.0):
+        e = 1.0 - one_minus_e
+        a = analyse_exact("exact", 2, 1, theta, e, amplitude)
+        js = np.asarray(orbit_jacobian(small_orbit(2, 1, theta, e, amplitude)))
+        jx = np.asarray(jac_two(a.state.vector(), a.orbit.params))
+        assert bool(a.exists)
+        gaps.append(np.abs(jx - js).max() / np.abs(js).max())
+        zx, zs = np.linalg.eigvals(jx), np.linalg.eigvals(js)
+        mult_gaps.append(abs(np.abs(zx).max() - np.abs(zs).max()))
+    slopes = np.diff(np.log(gaps[:3])) / np.diff(np.log([0.02, 0.01, 0.005]))
+    assert np.all((slopes > 0.9) & (slopes < 1.1)), slopes
+    assert gaps[3] < 1e-12
+    assert mult_gaps[0] > mult_gaps[1] > mult_gaps[2] > 1e3 * mult_gaps[3]
+
+
+def test_plastic_impact_the_ball_leaves_only_where_the_edge_pulls_away_faster_than_gravity():
+    # e = 0: after the impact the ball moves with the edge (no relative normal velocity). A contact
+    # force cannot pull, so the ball flies off iff its free relative normal acceleration is positive:
+    # on the (1, 1) orbit (V_r = 0: no Coriolis term) the edge's deceleration at the contact point,
+    # R cos(theta) A omega^2 sin(phi*), must exceed gravity's normal component g sin(theta). With
+    # R of (57) and A cos(phi*) = A_min of (58) this is A sin(phi*) > 4 sin^3(theta) / (pi^2 cos(theta)):
+    theta = 30 * DEG
+    a_min = 2 * math.tan(theta) / math.pi
+    a_sep = math.hypot(a_min, 4 * math.sin(theta) ** 3 / (math.pi**2 * math.cos(theta)))
+    for amplitude, leaves in ((a_sep * (1 - 3e-3), False), (a_sep * (1 + 3e-3), True), (25 * DEG, True)):
+        want, _ = closed_form(1, theta, 0.0, amplitude)
+        small = small_orbit(1, 1, theta, 0.0, amplitude)
+        a = ex.exact_orbit(1, 1, theta, 0.0, amplitude)
+        assert bool(small.exists)  # the small-amplitude model's fixed-wedge flight always leaves
+        # The independent simulator: a ball that does not leave is caught inside the edge at once.
+        p = exact_params(theta, 0.0, amplitude, want[3], want[3])
+        if not leaves:
+            assert int(a.reason) == Reason.NOT_LEAVING
+            with pytest.raises(RuntimeError, match="does not leave"):
+                simulate_states(p, want, 1, dt=1e-4)
+            continue
+        assert int(a.reason) == Reason.OK
+        got = np.asarray(a.state.vector())
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)  # the closed form (55)-(58)
+        np.testing.assert_allclose(got, np.asarray(small.state.vector()), rtol=1e-12, atol=1e-12)
+        _, _, states = simulate_states(p, want, 2, dt=1e-4)  # the simulator's plastic impacts
+        for s in states:
+            np.testing.assert_allclose(wrapped(s - want), 0.0, atol=1e-8 * (1 + np.abs(want).max()))
+        _, _, reason, mult = ex.classify("exact", 1, 1, theta, 0.0, amplitude)
+        assert int(reason) == Reason.OK and abs(np.prod(mult).real) < 1e-12  # det = e^2 = 0

@@ -222,6 +222,68 @@ def _curvature_bound(f: _Flight, t_a, t_b):
     return f.g + 2.0 * aw * speed + (aw * f.omega + aw**2) * reach
 
 
+# Relative tolerance under which the ball's normal velocity relative to the edge just left counts
+# as zero (a plastic impact, e = 0): some 10^4 ulps of the flight's speed scale.
+CONTACT_TOLERANCE = 1e-11
+
+
+class _Separation(NamedTuple):
+    """How the ball leaves the edge it has just hit (the edge ``_h_same`` of the flight)."""
+
+    speed: Array  # w0 = h'(0): relative normal velocity [m/s] (e times the approach speed)
+    acceleration: Array  # a0 = h''(0): relative normal acceleration of the free ball [m/s^2]
+    contact: Array  # |w0| is zero to rounding (a plastic impact): a0 decides
+    leaving: Array  # w0 > 0, or contact and a0 > 0: the ball separates at once
+
+
+def _separation(f: _Flight) -> _Separation:
+    """Return how the ball leaves the edge just hit: to first order by ``w0``, at contact by ``a0``.
+
+    ``a0 = h''(0)`` (the expression of :func:`_curvature_bound` with ``h = 0``): gravity's pull
+    towards the edge ``-g sin(beta)``, minus the edge's own normal acceleration at the contact point
+    (``r mu_ddot``: away from the ball when the edge decelerates), plus the Coriolis term
+    ``2 beta' p' . d``. After a plastic impact (``e = 0``: ``w0 = 0``) a contact force would have to
+    pull to keep the ball on the edge when ``a0 > 0``, so the ball flies off at once; when ``a0 < 0``
+    the ball stays on the edge, a contact phase that the map does not model (``NOT_LEAVING``).
+    """
+    zero = jnp.zeros_like(f.px)
+    w0, a0 = jax.jvp(lambda t: _dh_same(t, f), (zero,), (jnp.ones_like(zero),))
+    scale = jnp.hypot(f.vx, f.vy) + f.amplitude * f.omega * jnp.hypot(f.px, f.py)
+    contact = jnp.abs(w0) <= CONTACT_TOLERANCE * scale
+    return _Separation(w0, a0, contact, jnp.where(contact, a0 > 0.0, w0 > 0.0))
+
+
+def _jerk_bound(f: _Flight, t_a, t_b):
+    """Return a bound on ``|d^3 h / d tau^3|`` over ``[t_a, t_b]`` for either moving edge [m/s^3].
+
+    With ``h = p . n(beta)`` and ``p''' = 0``: ``h''' = 3 p'' . (n o beta)' + 3 p' . (n o beta)''
+    + p . (n o beta)'''``, where ``(n o beta)' = beta' n1``, ``(n o beta)'' = beta'' n1 + beta'^2 n2``
+    and ``(n o beta)''' = beta''' n1 + 3 beta' beta'' n2 + beta'^3 n3`` (the ``n_k`` unit vectors),
+    with ``|beta^(k)| <= A omega^k``. Speed and reach as in :func:`_curvature_bound`.
+    """
+    xa, ya, vxa, vya = _ball(t_a, f)
+    _, _, vxb, vyb = _ball(t_b, f)
+    speed = jnp.maximum(jnp.hypot(vxa, vya), jnp.hypot(vxb, vyb))
+    reach = jnp.hypot(xa, ya) + speed * (t_b - t_a)
+    aw, w = f.amplitude * f.omega, f.omega
+    return 3.0 * f.g * aw + 3.0 * speed * (aw * w + aw**2) + reach * (aw * w**2 + 3.0 * aw**2 * w + aw**3)
+
+
+def _contact_clearance(f: _Flight, sep: _Separation, t_end):
+    """Return a time in ``[0, t_end]`` before which the ball is certainly off the edge it left (``h > 0``).
+
+    Taylor from ``h(0) = 0`` (the ball starts on the edge): ``h(s) >= w0 s + a0 s^2 / 2 - M3 s^3 / 6``
+    with ``M3`` from :func:`_jerk_bound` over ``[0, t_end]``: half the bound's positive root (``w0``
+    taken as 0 where rounding made it negative). 0 where the ball does not leave.
+    """
+    zero = jnp.zeros_like(t_end)
+    c0 = jnp.maximum(sep.speed, 0.0)
+    c1 = 0.5 * sep.acceleration
+    c2 = jnp.maximum(_jerk_bound(f, zero, t_end) / 6.0, jnp.finfo(t_end.dtype).tiny)
+    root = (c1 + jnp.sqrt(c1 * c1 + 4.0 * c2 * c0)) / (2.0 * c2)
+    return jnp.where(sep.leaving, 0.5 * root, 0.0)
+
+
 class _Search(NamedTuple):
     time: Array  # the first impact time on the other edge [s] (not differentiable: see _attach)
     certified: Array  # no crossing can hide before it, and it is not a graze
@@ -302,8 +364,12 @@ def _search(f: _Flight, max_steps: int = MARCH_STEPS) -> _Search:
     tau = jnp.where(jnp.abs(tau - t_hit) <= 1e-9 * (1.0 + t_hit), tau, t_hit)
     approach = -_dh_other(tau, f)
 
-    w0 = _dh_same(jnp.zeros_like(tau), f)
-    t_back, clear, back, k_same = _march(_h_same, _dh_same, f, jnp.zeros_like(tau), tau, max_steps)
+    # The edge just left: the ball leaves it at relative normal speed w0 (e times the approach);
+    # after a plastic impact (w0 = 0 to rounding, "contact") it separates iff the relative normal
+    # acceleration a0 is positive, and the march starts where the third-order bound certifies h > 0.
+    sep = _separation(f)
+    t_start = jnp.where(sep.contact, jnp.minimum(_contact_clearance(f, sep, tau), tau), 0.0)
+    t_back, clear, back, k_same = _march(_h_same, _dh_same, f, t_start, tau, max_steps)
 
     # A root at which the ball meets the edge with (almost) no relative normal velocity is a graze,
     # on either edge: the march converges onto a tangency too (linearly), so say so.
@@ -312,7 +378,7 @@ def _search(f: _Flight, max_steps: int = MARCH_STEPS) -> _Search:
     transversal = approach > 1e-9 * scale
     back_transversal = -_dh_same(t_back, f) > 1e-9 * scale
     certified = found & transversal & (clear | (back & back_transversal))
-    return _Search(tau, certified, back & back_transversal, w0 > 0.0, approach, k_other + k_same)
+    return _Search(tau, certified, back & back_transversal, sep.leaving, approach, k_other + k_same)
 
 
 @jax.custom_jvp
@@ -393,6 +459,10 @@ def exact_step_parts(state: State, params: ExactWedge, edge=0) -> ExactStep:
         state.phase)
     outputs_finite = jnp.isfinite(vr) & jnp.isfinite(vn) & jnp.isfinite(r) & jnp.isfinite(tau)
     leaving = params.e * found.approach  # relative normal speed after the impact (restitution)
+    # Whether the ball leaves the edge it now hits: by its speed, or (plastic impact, e = 0) by the
+    # sign of its relative normal acceleration there, as the next step will ask (_separation).
+    after = _separation(_flight_of(nxt, params, 1 - jnp.asarray(edge)))
+    leaves = jnp.where(after.contact, after.acceleration > 0.0, leaving > 0.0)
     reason = jnp.full(jnp.shape(tau), jnp.int32(Reason.OK))
     for bad, code in reversed((
         (~inputs_finite, Reason.NOT_FINITE),
@@ -403,7 +473,7 @@ def exact_step_parts(state: State, params: ExactWedge, edge=0) -> ExactStep:
         (~found.certified, GRAZING),
         (~(tau > 0.0), Reason.NONPOSITIVE_FLIGHT_TIME),
         (~(r > 0.0), Reason.NONPOSITIVE_POSITION),
-        (~(leaving > 0.0), Reason.NOT_LEAVING),
+        (~leaves, Reason.NOT_LEAVING),
         (~outputs_finite, Reason.NOT_FINITE),
     )):
         reason = jnp.where(bad, jnp.int32(code), reason)
