@@ -171,7 +171,7 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
     ax.set_xlim(0, 1)
     ax.set_ylim(0, GAMMA_MAX)
     ax.set_xlabel("coefficient of restitution $e$ [-]")
-    ax.set_ylabel(r"nondimensional amplitude $\Gamma = A\omega^2/g$ [-]  ($\sqrt{2}\,A\omega^2/g$ in (43))")
+    ax.set_ylabel("nondimensional amplitude $\\Gamma = A\\omega^2/g$ [-]\n($\\sqrt{2}\\,A\\omega^2/g$ in (43))")
     ax.set_title("stable sets: ball Jacobian (shaded), square cartoon (lines), band (43) (dashed)", fontsize=9)
     handles = [plt.Rectangle((0, 0), 1, 1, color=c, alpha=0.3, label=f"$n$ = {n}: ball, exact Jacobian")
                for n, c in zip(ORDERS, COLOURS)]
