@@ -98,7 +98,7 @@ def test_amplitude_of_rho_solves_the_cosine_conditions_and_the_phase_relation(ki
         assert np.min(off[reachable]) > 1e-4
 
 
-@pytest.mark.parametrize("kind", ["rotational", "linear"])
+@pytest.mark.parametrize("kind", ["rotational"])  # the normal actuation: test_fold_... below
 def test_orbits_on_the_amplitude_curve_are_fixed_points_found_by_newton_on_the_map(kind):
     """The closed form at (rho, A(rho)), with phases of both signs, is the fixed point Newton finds on the map."""
     theta, e = 41.0 * DEG, 0.6
