@@ -148,29 +148,33 @@ def xla_counts(fn, args, points) -> dict:
 
 
 def peak_rates(dtype, device=None) -> dict:
-    """Return measured elementwise throughput [ops/s]: fused multiply-adds, and sin (a transcendental)."""
+    """Return measured elementwise throughput [ops/s] of one fused loop: multiply-adds, and ``sin``.
+
+    Each is one fusion (unrolled chains, no loop) over 10^5 elements, so that it runs from cache as
+    the kernel's fusions do; ``sin`` stands for the transcendentals.
+    """
     import jax
     import jax.numpy as jnp
 
-    x = jax.device_put(jnp.linspace(0.1, 0.9, 1_000_000, dtype=dtype), device)
+    x = jax.device_put(jnp.linspace(0.1, 0.9, CHUNK, dtype=dtype), device)
 
     @jax.jit
-    def fma(x):
-        def body(_, y):
-            for _ in range(32):
-                y = y * 0.999 + 0.001
-            return y
-        return jax.lax.fori_loop(0, 8, body, x)
+    def fma(y):
+        for _ in range(256):
+            y = y * 0.999 + 0.001
+        return y
 
     @jax.jit
-    def sines(x):
-        return jax.lax.fori_loop(0, 16, lambda _, y: jnp.sin(y) + 1.5, x)  # arguments stay in (0.5, 2.5)
+    def sines(y):
+        for _ in range(32):
+            y = jnp.sin(y) + 1.5  # arguments stay in (0.5, 2.5)
+        return y
 
     out = {}
-    for name, f, ops in (("flops_per_s", fma, 2 * 32 * 8), ("transcendentals_per_s", sines, 16)):
+    for name, f, ops in (("flops_per_s", fma, 2 * 256), ("transcendentals_per_s", sines, 32)):
         jax.block_until_ready(f(x))
-        best = min(_wall(lambda: jax.block_until_ready(f(x))) for _ in range(3))
-        out[name] = ops * x.size / best
+        best = min(_wall(lambda: jax.block_until_ready([f(x) for _ in range(20)])) for _ in range(3))
+        out[name] = ops * x.size * 20 / best
     return out
 
 
@@ -276,7 +280,12 @@ def section_counts(args) -> dict:
                          "measured_points_per_s": got, "fraction_of_limit": got / limit if got else None,
                          "load": load()})
             print(rows[-1], flush=True)
-    return {"rows": rows, "rates": rates}
+    notes = ["The limit is indicative, not a bound: a fraction above 1 means the kernel beat the microbenchmark. "
+             "The rates are measured at another moment of a shared machine, and a transcendental's cost depends on "
+             "its argument: at the orbit μ = 0 exactly, so two of the kernel's `sin`/`cos` take libm's fast path, "
+             "and XLA counts `sqrt` and `atan2` (inside `arccos`) as transcendentals too. The flop count alone "
+             "(428 a point for the float64 class kernel) is the firmer figure."]
+    return {"rows": rows, "rates": rates, "notes": notes}
 
 
 def section_gpu(args) -> dict:
@@ -335,7 +344,8 @@ def markdown(results: dict) -> str:
              "one run, not runs. Numbers: `benchmarks/results.json`.", ""]
     k = results.get("kernel")
     if k:
-        lines += [f"Rotational (1,1) atlas, {k['grid']}; warm run = best of 3 after a first call that compiles.", "",
+        lines += [f"Rotational (1,1) atlas, {k['grid']}; warm run = best of 3 after a first call that compiles "
+                  f"(run by {k.get('run', '?')}).", "",
                   "| way | points | compile [s] | warm [s] | points/s | points per CPU-s | vs previous | load |",
                   "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
         for r in k["rows"]:
@@ -361,7 +371,7 @@ def markdown(results: dict) -> str:
                   "measured "
                   f"elementwise rates (float64: {r64['flops_per_s']:.3g} flop/s, {r64['transcendentals_per_s']:.3g} "
                   f"sin/s; float32: {r32['flops_per_s']:.3g} flop/s, {r32['transcendentals_per_s']:.3g} sin/s, all "
-                  "cores).", "",
+                  f"cores; run by {c.get('run', '?')}).", "",
                   "| kernel | flops (written) | transcendentals (written) | flops (XLA) | transcendentals (XLA) | "
                   "limit [points/s] | measured [points/s] | fraction |",
                   "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
@@ -370,6 +380,7 @@ def markdown(results: dict) -> str:
                          f"{r['xla_flops']:.0f} | {r['xla_transcendentals']:.1f} | {r['limit_points_per_s']:.3g} | "
                          f"{_g(r['measured_points_per_s'])} | {_g(r['fraction_of_limit'], '.2f')} |")
         lines.append("")
+        lines += [*c.get("notes", []), ""]
     gpu = results.get("gpu")
     if gpu:
         if gpu["rows"]:
@@ -417,7 +428,9 @@ def main(argv=None):
     print(f"# {results['machine']}", flush=True)
     for name in names:
         print(f"## {name}", flush=True)
+        started = datetime.datetime.now(datetime.UTC).isoformat()[:16]
         results[name] = BENCHMARKS[name](args)
+        results[name]["run"] = f"`python benchmarks/run.py{results['command']}`, {started} UTC"
         args.previous_results = results  # the counts section reads the kernel section's rates
     results["machine"]["load_average_end"] = list(os.getloadavg())
     if not args.no_write:
