@@ -95,7 +95,7 @@ def _run_sweep(args) -> int:
                       amplitude_to_internal(args.model, amplitude), omega=args.omega, g=args.g,
                       chunk_size=args.chunk_size, multipliers=args.multipliers, state=args.state,
                       progress=False if args.quiet else None, out=args.out, parallel=args.parallel,
-                      resume=not args.no_resume)
+                      resume=not args.no_resume, coexistence=args.coexistence)
     except SweepError as err:
         raise UserError(str(err)) from None
     except KeyboardInterrupt:
@@ -126,6 +126,9 @@ def register(subparsers) -> None:
     p.add_argument("--multipliers", action="store_true", help="also store the complex multipliers")
     p.add_argument("--state", action=argparse.BooleanOptionalAction, default=None,
                    help="store the fixed points and flight times (default: for grids of at most 1e7 points)")
+    p.add_argument("--coexistence", action="store_true", help="also store, per point, how many orbits of the family "
+                   "exist (every root of A(rho), both phase signs of period-one orbits) and how many are stable "
+                   "(arrays orbits, stable_orbits; models rotational, linear, square)")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
     p.add_argument("--no-resume", action="store_true", help="recompute chunks kept by an earlier interrupted run")
     p.add_argument("--parallel", choices=("devices", "mesh"), default="devices",

@@ -28,6 +28,7 @@ FIGURES = {
     "lyapunov": "wedgejax.figures.lyapunov",  # issue 7 (simulation)
     "exact": "wedgejax.figures.exact",  # issue 6 (exact rotational wedge)
     "cascade": "wedgejax.figures.cascade",  # period-doubling cascade (wedgejax.branch)
+    "coexistence": "wedgejax.figures.coexistence",  # issue 11 (coexisting orbits)
 }
 
 

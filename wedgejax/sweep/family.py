@@ -148,14 +148,19 @@ def _fused_kernel(model: str, n: int, m: int) -> Callable | None:
 
 
 @functools.cache
-def _point_function(model: str, n: int, m: int, with_state: bool, with_multipliers: bool) -> Callable:
+def _point_function(model: str, n: int, m: int, with_state: bool, with_multipliers: bool,
+                    coexistence: bool = False) -> Callable:
     """Return the per-point function of a family sweep (one object per key, so compilations are reused).
 
     ``point(theta, e, amplitude, omega, g)`` returns ``exists`` (bool), ``reason`` and ``stability``
     (int8 codes), ``spectral_radius`` and, when asked for, ``state`` (4,), ``flight_times`` (k,) [s],
     ``multipliers`` (d,). Without state and multipliers the fused kernel of :mod:`wedgejax.kernels`
-    is used where it covers the orbit (same outputs, one fused program).
+    is used where it covers the orbit (same outputs, one fused program). ``coexistence``: also
+    ``orbits`` and ``stable_orbits`` (int8), how many orbits of the family exist at the point and
+    how many of them are stable (:func:`wedgejax.coexistence.count_stable`).
     """
+    if coexistence:
+        return _coexistence_point(_point_function(model, n, m, with_state, with_multipliers), model, n, m)
     if not (with_state or with_multipliers):
         fused = _fused_kernel(model, n, m)
         if fused is not None:
@@ -179,7 +184,22 @@ def _point_function(model: str, n: int, m: int, with_state: bool, with_multiplie
     return point
 
 
-def sweep_key(model, n, m, theta, e, amplitude, omega, g, chunk_size, with_state, with_multipliers) -> str:
+def _coexistence_point(base: Callable, model: str, n: int, m: int) -> Callable:
+    """Return ``base`` with the counts of :func:`wedgejax.coexistence.count_stable` added (int8)."""
+    from ..coexistence import count_stable
+
+    def point(theta, e, amplitude, omega, g):
+        out = dict(base(theta, e, amplitude, omega, g))
+        orbits, stable = count_stable(model, n, m, theta, e, amplitude, omega, g)
+        out["orbits"] = orbits.astype(jnp.int8)
+        out["stable_orbits"] = stable.astype(jnp.int8)
+        return out
+
+    return point
+
+
+def sweep_key(model, n, m, theta, e, amplitude, omega, g, chunk_size, with_state, with_multipliers,
+              coexistence: bool = False) -> str:
     """Return the hash naming a sweep: every argument that changes a stored number."""
     from .. import __version__
 
@@ -189,6 +209,8 @@ def sweep_key(model, n, m, theta, e, amplitude, omega, g, chunk_size, with_state
             "multipliers": bool(with_multipliers), "version": __version__, "precision": str(jnp.result_type(float))}
     if not (with_state or with_multipliers) and _fused_kernel(model, n, m) is not None:
         desc["kernel"] = "fused"  # another program: its chunks are not mixed with analyse's
+    if coexistence:  # only when set: the keys of sweeps without it are unchanged
+        desc["coexistence"] = True
     h.update(json.dumps(desc, sort_keys=True).encode())
     for arr in (theta, e, amplitude):
         a = np.ascontiguousarray(arr, dtype=np.float64)
@@ -199,7 +221,8 @@ def sweep_key(model, n, m, theta, e, amplitude, omega, g, chunk_size, with_state
 
 def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0 * np.pi, g: float = STANDARD_GRAVITY,
           chunk_size: int = 100_000, multipliers: bool = False, state: bool | None = None, progress=None,
-          out: str | os.PathLike | None = None, devices=None, parallel: str = "devices", resume: bool = True) -> Atlas:
+          out: str | os.PathLike | None = None, devices=None, parallel: str = "devices", resume: bool = True,
+          coexistence: bool = False) -> Atlas:
     """Return the :class:`Atlas` of the (n, m) orbits of ``model`` on the grid ``theta x e x amplitude``.
 
     ``theta`` [rad], ``e`` and ``amplitude`` [rad for rotational/exact, m for linear/square] are each
@@ -224,16 +247,30 @@ def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0
     on each device's block (bit-identical to one device), ``"mesh"`` one ``shard_map`` program over
     a :class:`jax.sharding.Mesh` (the same classes, floats within a few ulp).
 
+    ``coexistence``: also count, per point, every orbit of the family and the stable ones
+    (``atlas.orbits``, ``atlas.stable_orbits``, int8; :func:`wedgejax.coexistence.count_stable`:
+    every root of ``A(rho)``, both phase signs of period-one orbits); models rotational, linear,
+    square.
+
     Raises :class:`SweepError` for bad arguments, a grid whose results do not fit in memory, an
     unwritable or foreign ``out``.
     """
     n, m, theta, e, amplitude, omega, g = _check(model, n, m, theta, e, amplitude, omega, g)
+    coexistence = bool(coexistence)
+    if coexistence:
+        from ..coexistence import MODELS as COEXISTENCE_MODELS
+
+        if model not in COEXISTENCE_MODELS:
+            raise SweepError(f"coexistence counts the orbits of the models {', '.join(COEXISTENCE_MODELS)}; "
+                             f"not {model!r}")
     total = theta.size * e.size * amplitude.size
     with_state = (total <= STATE_AUTO_LIMIT) if state is None else bool(state)
     with_multipliers = bool(multipliers)
     chunk = _effective_chunk(chunk_size, total)  # chunk boundaries are part of the key
-    key = sweep_key(model, n, m, theta, e, amplitude, omega, g, chunk, with_state, with_multipliers)
+    key = sweep_key(model, n, m, theta, e, amplitude, omega, g, chunk, with_state, with_multipliers, coexistence)
     metadata = _metadata(model, n, m, theta, e, amplitude, omega, g, key, with_state, with_multipliers, chunk)
+    if coexistence:
+        metadata["coexistence"] = True
 
     store = None
     path = None
@@ -245,14 +282,14 @@ def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0
             run = dict(old.run, chunks_computed=0, chunks_loaded=old.run.get("chunks", 0), seconds=0.0,
                        compile_seconds=0.0, points_per_second=float("nan"), loaded_from=str(path))
             return old._replace(run=run)
-    _check_memory(total, with_state, with_multipliers, metadata["period"])
+    _check_memory(total, with_state, with_multipliers, metadata["period"], coexistence)
     if path is not None:
         description = {k: v for k, v in metadata.items() if k != "units"}
         description.update(theta=theta.tolist(), e=e.tolist(), amplitude=amplitude.tolist())
         store = ChunkStore(Path(str(path) + ".partial") / key[:20], description, reuse=resume,
                            delay=CHECKPOINT_SECONDS)
 
-    point = _point_function(model, n, m, with_state, with_multipliers)
+    point = _point_function(model, n, m, with_state, with_multipliers, coexistence)
     label = f"{model} ({n}, {m})"
     try:
         results, run = map_grid(point, (theta, e, amplitude), (omega, g), chunk_size=chunk, devices=devices,
@@ -263,7 +300,7 @@ def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0
         raise
     atlas = Atlas(theta, e, amplitude, results["exists"], results["reason"], results["stability"],
                   results["spectral_radius"], results.get("state"), results.get("flight_times"),
-                  results.get("multipliers"), metadata, run)
+                  results.get("multipliers"), metadata, run, results.get("orbits"), results.get("stable_orbits"))
     if path is not None:
         if jax.process_index() == 0:
             save_atlas(path, atlas)
@@ -308,9 +345,11 @@ def _metadata(model, n, m, theta, e, amplitude, omega, g, key, with_state, with_
     }
 
 
-def _check_memory(total: int, with_state: bool, with_multipliers: bool, period: int) -> None:
+def _check_memory(total: int, with_state: bool, with_multipliers: bool, period: int,
+                  coexistence: bool = False) -> None:
     """Refuse, before any work, a grid whose results would not fit in memory (4-D state, d <= 4)."""
-    per_point = 11 + (8 * (4 + period) if with_state else 0) + (64 if with_multipliers else 0)
+    per_point = 11 + (8 * (4 + period) if with_state else 0) + (64 if with_multipliers else 0) + \
+        (2 if coexistence else 0)
     check_memory(total, per_point, hint="" if not (with_state or with_multipliers) else
                  " (or without the fixed points / multipliers)")
 

@@ -13,7 +13,7 @@ The file (``numpy.load(path, allow_pickle=False)`` reads it alone): the coordina
 ``e``, ``amplitude_deg`` or ``amplitude_m`` (and the package's ``theta`` [rad], ``amplitude``), the
 per-point ``exists``, ``stable`` (bool), ``stability``, ``reason`` (int8 codes, labels in
 ``stability_labels``, ``reason_labels``), ``spectral_radius``, ``state``, ``flight_times``,
-``multipliers`` where kept, and ``metadata``, ``run``: 0-d string arrays holding JSON
+``multipliers`` where kept, ``orbits``, ``stable_orbits`` (int8 counts, coexistence sweeps only), and ``metadata``, ``run``: 0-d string arrays holding JSON
 (``json.loads(z["metadata"].item())``; files written before format 2 hold 1-element arrays, still read).
 The codes and flags are deflated (they compress a hundredfold); the floating-point arrays are
 stored as they are (deflate saves under half of them and costs more time than the sweep).
@@ -70,7 +70,10 @@ class Atlas(NamedTuple):
     * ``spectral_radius`` float (NaN where no orbit);
     * ``state`` ``(..., 4)`` post-impact fixed point ``(V_r, V_n, R, phase)`` and ``flight_times``
       ``(..., k)`` [s], or None when not kept (see :func:`wedgejax.sweep.sweep`);
-    * ``multipliers`` complex ``(..., d)`` or None unless requested.
+    * ``multipliers`` complex ``(..., d)`` or None unless requested;
+    * ``orbits``, ``stable_orbits`` int8: how many orbits of the family exist at the point and how
+      many are stable, or None unless the sweep ran with ``coexistence=True`` (the last two
+      fields, with defaults: positional construction with the first twelve still works).
 
     ``metadata`` describes the sweep (model, orbit, fixed parameters, units, versions, ``key``);
     ``run`` says how this copy was obtained (chunks computed or loaded, seconds, devices).
@@ -88,6 +91,8 @@ class Atlas(NamedTuple):
     multipliers: np.ndarray | None
     metadata: dict
     run: dict
+    orbits: np.ndarray | None = None
+    stable_orbits: np.ndarray | None = None
 
     @property
     def stable(self) -> np.ndarray:
@@ -381,7 +386,7 @@ def save_atlas(path, atlas: Atlas, compress: bool = True) -> None:
         "metadata": np.asarray(json.dumps(meta)),
         "run": np.asarray(json.dumps(atlas.run, default=str)),
     }
-    for name in ("state", "flight_times", "multipliers"):
+    for name in ("state", "flight_times", "multipliers", "orbits", "stable_orbits"):
         value = getattr(atlas, name)
         if value is not None:
             arrays[name] = value
@@ -409,10 +414,12 @@ def load_atlas(path) -> Atlas:
             return z[name] if name in z.files else None
 
         return Atlas(z["theta"], z["e"], z["amplitude"], z["exists"], z["reason"], z["stability"],
-                     z["spectral_radius"], get("state"), get("flight_times"), get("multipliers"), meta, run)
+                     z["spectral_radius"], get("state"), get("flight_times"), get("multipliers"), meta, run,
+                     get("orbits"), get("stable_orbits"))
 
 
-RESULTS = ("exists", "stable", "stability", "reason", "spectral_radius", "state", "flight_times", "multipliers")
+RESULTS = ("exists", "stable", "stability", "reason", "spectral_radius", "state", "flight_times", "multipliers",
+           "orbits", "stable_orbits")
 
 
 class AtlasFile(NamedTuple):
