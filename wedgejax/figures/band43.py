@@ -183,7 +183,8 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
     bx.set_ylim(0, 1.6)
     bx.set_xlabel(r"nondimensional amplitude $\Gamma = A\omega^2/g$ [-]")
     bx.set_ylabel(r"spectral radius $\max|\lambda|$ of the one-period Jacobian [-]")
-    bx.set_title(f"$e$ = {E_SLICE:g}: ball's spectral radius, cartoon's stable interval (bars), band (43) edges (dotted)",
+    bx.set_title(f"$e$ = {E_SLICE:g}: ball's spectral radius, "
+                 "cartoon's stable interval (bars), band (43) edges (dotted)",
                  fontsize=8.5)
     bx.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3)
     fig.suptitle("Band (43) — bouncing-ball stability from its closed form and from the Jacobian", fontsize=10.5)

@@ -231,7 +231,8 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
         present |= set(label.ravel().tolist())
         ms = phases / main["omega_rad_per_s"] * 1e3
         _draw(ax, label, ms, velocities * 100, cmap)
-        ax.set_xlabel(rf"launch-time offset [ms]  (phase offset / $\omega$, $\omega$ = {main['omega_rad_per_s']:.3g} rad/s)")
+        omega = main["omega_rad_per_s"]
+        ax.set_xlabel(rf"launch-time offset [ms]  (phase offset / $\omega$, $\omega$ = {omega:.3g} rad/s)")
         ax.set_ylabel(r"normal launch velocity offset [% of $|V_n^*|$]")
         kind = "period-one" if entry["period"] == 1 else "period-two"
         ax.set_title(f"$(n, m)$ = ({entry['n']}, {entry['m']}) {kind}, $A$ = {main['amplitude_deg']:g}°: target "

@@ -139,7 +139,8 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
     handles = [line([], [], color=c, lw=2, label=f"$e$ = {e:g}") for e, c in zip(RESTITUTIONS, _common.E_COLOURS)]
     handles += [line([], [], color="k", lw=1.4, label="stable set (grid, shaded) and its boundary"),
                 line([], [], color="k", ls=":", lw=1.1, label=r"minimum amplitude $A_{\min}$ (58)"),
-                line([], [], color="k", lw=4, alpha=0.3, label="stable only in a strip just above the dotted line, too thin to shade"),
+                line([], [], color="k", lw=4, alpha=0.3,
+                     label="stable only in a strip just above the dotted line, too thin to shade"),
                 line([], [], color="k", ls="--", dashes=(3, 2), lw=0.9, label="traced boundary (continuation)"),
                 line([], [], color="0.7", ls=":", label=r"$\theta$ = 45° (the slice of Fig. 8(a), (d))")]
     fig.legend(handles=handles, loc="lower center", ncol=5, fontsize=7.5, bbox_to_anchor=(0.5, -0.06))

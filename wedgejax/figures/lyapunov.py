@@ -96,13 +96,15 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
         ax.set_title(f"$(n, m)$ = ({panel['n']}, {panel['m']}) {kind} orbit", fontsize=9.5)
         ax.legend(handles=[Line2D([], [], color="k", lw=1.4, label="stable (multipliers)"),
                            Patch(facecolor="0.85", edgecolor="k", hatch="////", label="trajectory escaped"),
-                           Patch(facecolor="0.85", edgecolor="0.6", label="no orbit (grey)")], loc="upper left", fontsize=7)
+                           Patch(facecolor="0.85", edgecolor="0.6", label="no orbit (grey)")],
+                  loc="upper left", fontsize=7)
         tt, aa = np.meshgrid(theta, amp, indexing="ij")
         csv_rows.append((panel["n"], panel["m"], tt.ravel(), aa.ravel(), exponent.ravel(),
                          np.asarray(panel["predicted_stable"]).ravel()))
         predicted = np.asarray(panel["predicted_stable"])
         ok = np.isfinite(predicted) & np.isfinite(exponent)
-        axes[2].plot(predicted[ok], exponent[ok], "o", ms=3, label=f"$(n, m)$ = ({panel['n']}, {panel['m']}), stable points")
+        axes[2].plot(predicted[ok], exponent[ok], "o", ms=3,
+                     label=f"$(n, m)$ = ({panel['n']}, {panel['m']}), stable points")
     fig.colorbar(image, ax=axes[:2].tolist(), label="largest Lyapunov exponent [per impact]", shrink=0.9)
     bx = axes[2]
     span = np.array([lo, 0.0])
