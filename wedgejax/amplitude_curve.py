@@ -488,7 +488,9 @@ def all_period_two(kind: str, n: int, m: int, theta, e, amplitude, omega=TWO_PI,
     False past the last). Each piece between poles is tabulated (independently of ``amplitude``),
     its turning points refined (:func:`turning_points`), and each monotone stretch between them that
     crosses ``amplitude`` is solved by safeguarded Newton. The phases of each orbit follow from
-    :func:`phases_of_rho`; :func:`wedgejax.orbits.rotational_orbit` with ``rho=`` builds it.
+    :func:`phases_of_rho`; :func:`wedgejax.orbits.rotational_orbit` with ``rho=`` builds it. A root
+    ``rho`` and ``2n/(2m - 1) - rho`` (when both are in range) are the same orbit started at the
+    other edge (the two flights swapped).
     """
     _check(kind, n, m)
     theta, e, omega, g = _params(theta, e, omega, g)
