@@ -73,8 +73,9 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
         ax.set_xlim(*THETA_RANGE)
         ax.set_ylim(*AMPLITUDE_RANGE)
         ax.set_xlabel(r"impact angle $\theta$ [deg]")
-        ax.set_title(rf"$e = {e:g}$: (2, 1) orbits of the rotational wedge", fontsize=9.5)
         counts = {name: int(np.sum(cat == c)) for c, name in enumerate(NAMES)}
+        ax.set_title(rf"$e = {e:g}$: at most {int(orbits.max())} (2, 1) orbits at a point, at most "
+                     f"{int(stable.max())} stable", fontsize=9.5)
         data["panels"].append({
             "e": e,
             "orbits_rle": _common.encode_rows(orbits),
@@ -85,6 +86,9 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
             "most_stable_orbits": int(stable.max()),
             "default_orbit_stable_points": int(default.sum()),
             "default_stable_but_no_stable_orbit_counted": int(np.sum(default & (stable == 0))),
+            "stable_orbit_counted_but_default_not_stable": int(np.sum(~default & (stable > 0))),
+            "existence_edge_deg": [float(amp_deg[col[0]]) if col.size else None
+                                   for col in (np.flatnonzero(row > 0) for row in orbits)],
         })
     np.atleast_1d(axes)[0].set_ylabel(r"rotation amplitude $A$ [deg]")
     handles = [plt.Rectangle((0, 0), 1, 1, facecolor=c, edgecolor="0.5", lw=0.5, label=name)

@@ -375,6 +375,10 @@ def summary(atlas: Atlas, out=None) -> str:
     if exists > 0:
         text += f" ({100 * stable / exists:.3g}% of those that exist)"
     text += "."
+    if getattr(atlas, "stable_orbits", None) is not None and total:
+        counts = np.asarray(atlas.stable_orbits)
+        text += (f" Coexistence: up to {int(np.max(atlas.orbits))} orbits of the family at a point; "
+                 f"{100 * float(np.mean(counts >= 2)):.3g}% of the points have two or more stable ones.")
     computed, chunks, loaded = run.get("chunks_computed", 0), run.get("chunks", 0), run.get("chunks_loaded", 0)
     if run.get("loaded_from"):
         text += f" Loaded, complete, from {run['loaded_from']}; nothing recomputed."
