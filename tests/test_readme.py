@@ -4,7 +4,8 @@ import pathlib
 import re
 
 
-def test_readme_python_example_runs(capsys):
+def test_readme_python_example_runs(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the atlas example writes atlas.npz
     text = (pathlib.Path(__file__).parent.parent / "README.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
     assert blocks
@@ -14,6 +15,7 @@ def test_readme_python_example_runs(capsys):
     assert out[0].startswith("True stable 0.867")
     assert out[1] == "(56, 400)"
     assert float(out[2]) > 0
+    assert out[3] == "rotational (56, 1, 90)"
 
 
 def test_usermap_doc_example_runs_and_finds_the_published_flip(capsys):
