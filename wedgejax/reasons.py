@@ -13,7 +13,7 @@ class Reason(enum.IntEnum):
     """Why a point has no orbit (``OK`` where it has one)."""
 
     OK = 0
-    BELOW_MINIMUM_AMPLITUDE = 1  # the arccos argument of (53)/(58) exceeds 1
+    BELOW_MINIMUM_AMPLITUDE = 1  # (58)'s arccos argument exceeds 1, or below the fold of A(rho) (period two)
     NONPOSITIVE_FLIGHT_TIME = 2
     NONPOSITIVE_POSITION = 3  # the impact would be at or beyond the vertex (R <= 0)
     SAME_EDGE_FIRST = 4  # the ball falls back on the edge it left
@@ -34,7 +34,7 @@ class Reason(enum.IntEnum):
 
 _TEXT = {
     Reason.OK: "orbit exists",
-    Reason.BELOW_MINIMUM_AMPLITUDE: "amplitude below the minimum: arccos argument beyond 1",
+    Reason.BELOW_MINIMUM_AMPLITUDE: "amplitude below the minimum: an arccos argument beyond 1, or below the fold of A(rho)",
     Reason.NONPOSITIVE_FLIGHT_TIME: "non-positive flight time",
     Reason.NONPOSITIVE_POSITION: "impact position at or beyond the vertex (R <= 0)",
     Reason.SAME_EDGE_FIRST: "ball falls back on the edge it left before reaching the other",
