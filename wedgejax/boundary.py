@@ -40,6 +40,8 @@ from jax import Array
 
 from .family import analyse, orbit_of
 from .multipliers import LABELS, Stability, jacobian
+from .orbits import steady_state
+from .params import STANDARD_GRAVITY, as_array
 from .polynomial import (  # noqa: F401  (re-exported: the margins used to live here)
     _determinant,
     characteristic_polynomial,
@@ -52,8 +54,6 @@ from .polynomial import (  # noqa: F401  (re-exported: the margins used to live 
     second_compound,
     stability_margins,
 )
-from .orbits import steady_state
-from .params import STANDARD_GRAVITY, as_array
 
 TWO_PI = 2.0 * np.pi
 PARAMETERS = ("theta", "e", "amplitude")
