@@ -120,7 +120,14 @@ def test_hostile_arguments_never_give_a_traceback(argv, recorders, tmp_path_fact
     _seed_folder(folder)
     before = _listing(folder)
     argv = [a.replace("{out}", str(folder)) for a in argv]
-    code = main(argv)
+    # Relative paths among the hostile values ("-inf", "30:9:8") land in the working directory:
+    # run in a scratch one, never in the checkout.
+    cwd = os.getcwd()
+    os.chdir(folder.parent)
+    try:
+        code = main(argv)
+    finally:
+        os.chdir(cwd)
     out, err = capsys.readouterr()
     assert "Traceback" not in out + err, (argv, err)
     assert code in (0, 2), (argv, code, err)

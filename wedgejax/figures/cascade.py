@@ -71,14 +71,15 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
         zoom.set_ylim(4.05, 4.45)
         zoom.set_title("zoom: periods 4 and up", fontsize=7)
         zoom.tick_params(labelsize=6)
-    ax.set_xlabel("Gamma = A omega^2 / g  [-]")
-    ax.set_ylabel("impact velocity v [m/s] (every point of the orbit)")
-    ax.set_title(f"Holmes' ball, e = {E:g}: branches (solid stable, dashed unstable), flips (dots)")
+    ax.set_xlabel(r"nondimensional amplitude $\Gamma = A\omega^2/g$")
+    ax.set_ylabel(r"impact velocity $v$ [m/s] (every impact of the orbit)")
+    ax.set_title(f"Holmes' ball, $e$ = {E:g}: branches (solid stable, dashed unstable), flips (dots)")
     ax.legend(fontsize=7, loc="lower left")
     g_flips = cas.flips * scale
-    lines = [f"flip {2**i:>3d}: Gamma = {g:.12f}" for i, g in enumerate(g_flips)]
-    lines += [""] + [f"ratio {i + 1}: {r:.6f}" for i, r in enumerate(cas.ratios)]
-    lines += ["", f"Feigenbaum delta = {B.FEIGENBAUM_DELTA:.6f}"]
+    lines = [f"flip {2**i:>3d}: \u0393 = {g:.12f}" for i, g in enumerate(g_flips)]
+    lines += ["", "successive flip intervals,", "ratio of each to the next:"]
+    lines += [f"ratio {i + 1}: {r:.6f}" for i, r in enumerate(cas.ratios)]
+    lines += ["", f"Feigenbaum \u03b4 = {B.FEIGENBAUM_DELTA:.6f}"]
     bx.axis("off")
     bx.text(0.0, 1.0, "\n".join(lines), va="top", family="monospace", fontsize=8, transform=bx.transAxes)
     fig.tight_layout()
