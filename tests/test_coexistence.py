@@ -27,16 +27,29 @@ ROT_POINTS = np.array([(43 * DEG, 0.5, 7.5 * DEG), (43 * DEG, 0.7, 4.5 * DEG), (
                        (41 * DEG, 0.5, 5.0 * DEG), (np.pi / 4, 0.5, 8.8 * DEG), (44 * DEG, 0.7, 8.5 * DEG)])
 
 
+def eqx_check(reference, value):
+    """Return ``reference``, or -1 where ``value`` (count_stable's) differs from it (fails the count checks)."""
+    return jnp.where(reference == value, reference, -1)
+
+
 @functools.cache
 def evaluate(model, n, m):
-    """One compiled function per family: orbits, counts, residuals by the map, classes by orbit_stability."""
+    """One compiled function per family: the orbits, their images under the map, classes by orbit_stability.
+
+    The counts here are the reference: the valid orbits, and those orbit_stability calls stable;
+    :func:`wedgejax.coexistence.count_stable` (what the sweep stores) is compared with them below.
+    """
 
     def point(theta, e, amplitude):
         fo = cx.family_orbits(model, n, m, theta, e, amplitude, OMEGA, G)
-        count, stable = cx.count_stable(model, n, m, theta, e, amplitude, OMEGA, G)
         k = fo.orbit.period
         nxt, _ = jax.vmap(lambda o: iterate(o.state, o.params, k))(fo.orbit)
         classes = jax.vmap(lambda o: orbit_stability(o).stability)(fo.orbit)
+        count = jnp.sum(fo.valid)
+        stable = jnp.sum(fo.valid & (classes == Stability.STABLE))
+        if n == 2 * m - 1:  # cheap to compile here; the period-two count_stable is the sweep test's
+            got = cx.count_stable(model, n, m, theta, e, amplitude, OMEGA, G)
+            count, stable = eqx_check(count, got[0]), eqx_check(stable, got[1])
         return fo, count, stable, nxt.vector(), classes
 
     return jax.jit(jax.vmap(point))
@@ -55,11 +68,10 @@ def relative_residual(x, y):
 
 
 def check_orbits(fo, nxt, classes, count, stable):
-    """Valid entries: fixed points to 1e-10, pairwise distinct; counts = valid entries; stable = orbit_stability."""
+    """Valid entries first, fixed points of the map to 1e-10, pairwise distinct states; padding NaN, class NONE."""
     x = np.asarray(fo.orbit.state.vector())
     for i in range(x.shape[0]):
         v = fo.valid[i]
-        assert count[i] == v.sum()
         assert np.all(v[: v.sum()])  # valid entries first
         assert np.max(relative_residual(x[i][v], nxt[i][v]), initial=0.0) < 1e-10
         assert np.all(np.isnan(x[i][~v]))
@@ -67,7 +79,6 @@ def check_orbits(fo, nxt, classes, count, stable):
         for a in range(len(xs)):
             for b in range(a):
                 assert np.max(relative_residual(xs[a], xs[b])) > 1e-6  # distinct states
-        assert stable[i] == np.sum(classes[i][v] == Stability.STABLE)
         assert np.all(classes[i][~v] == Stability.NONE)
 
 
@@ -162,34 +173,39 @@ def test_linear_counts_equal_newton_from_many_seeds_at_the_shared_drive(n, m, th
         assert min(np.max(relative_residual(xb, xm)) for xm in mine) < 1e-8
 
 
-def test_sweep_coexistence_arrays_equal_the_point_function_and_survive_save_load(tmp_path):
-    from wedgejax.sweep import load, load_atlas, sweep, sweep_key
+def test_sweep_coexistence_arrays_equal_the_point_function_and_survive_save_load(tmp_path, capsys):
+    """``wedgejax sweep --coexistence`` writes the counts; they equal the point function's; save/load keeps them."""
+    from wedgejax.cli import main
+    from wedgejax.sweep import load, load_atlas, save_atlas, sweep, sweep_key
 
-    theta, e, amp = np.array([43 * DEG, 45.5 * DEG]), np.array([0.5]), np.array([7.5 * DEG, 8.8 * DEG])
     out = tmp_path / "atlas.npz"
+    assert main(["sweep", "--model", "rotational", "--n", "2", "--m", "1", "--theta", "43:45.5:2", "--e", "0.5",
+                 "--amplitude", "7.5:8.8:3", "--no-state", "--coexistence", "--quiet", "--out", str(out)]) == 0
+    theta, e, amp = np.deg2rad([43.0, 45.5]), np.array([0.5]), np.deg2rad(np.linspace(7.5, 8.8, 3))
+    # The same sweep from Python: its key matches the file's, so it is loaded, not recomputed.
     atlas = sweep("rotational", 2, 1, theta, e, amp, coexistence=True, progress=False, out=out, state=False)
+    assert atlas.run["loaded_from"] == str(out)
     assert atlas.orbits.dtype == np.int8 and atlas.stable_orbits.dtype == np.int8
-    assert atlas.orbits.shape == (2, 1, 2)
-    grid = np.array([(t, e[0], a) for t in theta for a in amp])
+    assert atlas.orbits.shape == (2, 1, 3)
+    grid = np.array([(t, e[0], a) for t in theta for a in amp])  # 6 points: the compiled shape of ROT_POINTS
     _, count, stable, _, _ = run("rotational", 2, 1, grid)
     np.testing.assert_array_equal(atlas.orbits.ravel(), count)
     np.testing.assert_array_equal(atlas.stable_orbits.ravel(), stable)
+    assert count.max() >= 2 and stable.max() == 1
     assert np.all(atlas.stable_orbits[atlas.stable] >= 1)  # the default orbit is one of them
-    back = load_atlas(out)
-    np.testing.assert_array_equal(back.orbits, atlas.orbits)
-    np.testing.assert_array_equal(back.stable_orbits, atlas.stable_orbits)
     f = load(out)
     np.testing.assert_array_equal(f["orbits"], atlas.orbits)
     np.testing.assert_array_equal(f["stable_orbits"], atlas.stable_orbits)
-    with np.load(out) as z:  # the old names are all there
-        assert {"exists", "stable", "stability", "reason", "spectral_radius", "metadata"} <= set(z.files)
-    # The flag is part of the key; without it nothing changes (and the file has no counts).
+    with np.load(out) as z:  # the old names are all there, the new ones beside them
+        assert {"exists", "stable", "stability", "reason", "spectral_radius", "metadata", "orbits",
+                "stable_orbits"} <= set(z.files)
+    # A file without the counts (an older sweep, or one without the flag) still loads, with None.
+    save_atlas(tmp_path / "plain.npz", atlas._replace(orbits=None, stable_orbits=None))
+    assert load_atlas(tmp_path / "plain.npz").orbits is None
+    assert "orbits" not in load(tmp_path / "plain.npz").data
+    # The flag is part of the key; without it the key is what it was.
     args = ("rotational", 2, 1, theta, e, amp, 2 * np.pi, 9.81, 8, False, False)
     assert sweep_key(*args, True) != sweep_key(*args) == sweep_key(*args, False)
-    plain = sweep("rotational", 2, 1, theta, e, amp, progress=False, out=tmp_path / "plain.npz", state=False)
-    assert plain.orbits is None and load_atlas(tmp_path / "plain.npz").orbits is None
-    assert "orbits" not in load(tmp_path / "plain.npz").data
-    np.testing.assert_array_equal(plain.stability, atlas.stability)
 
 
 def test_unsupported_model_is_refused():

@@ -64,7 +64,8 @@ class FamilyOrbits(NamedTuple):
     """Every orbit of a family at one drive: ``orbit`` stacked on a leading axis of ``max_orbits``.
 
     ``valid[i]``: entry ``i`` is an orbit (a verified fixed point, distinct from the others); the
-    valid entries come first, in increasing ``rho`` (period one: principal phase first). Entries
+    valid entries come first: the roots of ``A(rho)`` in increasing ``rho``, then (square wedge, and period
+    one) ``rho = 1`` with the principal phase and with its negative. Entries
     past them are padding (their numbers NaN, reason not OK).
     """
 
@@ -85,7 +86,10 @@ def _scale(x: Array) -> Array:
 
 
 def fixed_point_residual(orbit: Orbit) -> Array:
-    """Return ``max |P^k(x) - x| / scale`` of one orbit (phase wrapped; velocities and ``R`` by their largest, phase by pi)."""
+    """Return ``max |P^k(x) - x| / scale`` of one orbit.
+
+    The phase difference is wrapped; velocities and ``R`` are scaled by the largest of them, the phase by pi.
+    """
     nxt, _ = iterate(orbit.state, orbit.params, orbit.period)
     x = orbit.state.vector()
     diff = nxt.vector() - x

@@ -13,7 +13,8 @@ The file (``numpy.load(path, allow_pickle=False)`` reads it alone): the coordina
 ``e``, ``amplitude_deg`` or ``amplitude_m`` (and the package's ``theta`` [rad], ``amplitude``), the
 per-point ``exists``, ``stable`` (bool), ``stability``, ``reason`` (int8 codes, labels in
 ``stability_labels``, ``reason_labels``), ``spectral_radius``, ``state``, ``flight_times``,
-``multipliers`` where kept, ``orbits``, ``stable_orbits`` (int8 counts, coexistence sweeps only), and ``metadata``, ``run``: 0-d string arrays holding JSON
+``multipliers`` where kept, ``orbits``, ``stable_orbits`` (int8 counts, coexistence sweeps only),
+and ``metadata``, ``run``: 0-d string arrays holding JSON
 (``json.loads(z["metadata"].item())``; files written before format 2 hold 1-element arrays, still read).
 The codes and flags are deflated (they compress a hundredfold); the floating-point arrays are
 stored as they are (deflate saves under half of them and costs more time than the sweep).
