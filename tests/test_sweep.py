@@ -133,7 +133,7 @@ def test_save_load_round_trip(atlas, tmp_path):
         np.testing.assert_array_equal(z["e"], E)
         np.testing.assert_array_equal(z["stable"], (z["stability"] == Stability.STABLE) & z["exists"])
         assert z["stable"].dtype == bool and z["exists"].shape == atlas.shape
-        assert list(z["stability_labels"]) == ["stable", "marginal", "unstable", "none"]
+        assert list(z["stability_labels"]) == ["stable", "marginal", "unstable", "none", "undecided"]
         meta = json.loads(z["metadata"].item())  # a 0-d string (issue 12)
         assert meta["model"] == "rotational" and meta["n"] == 1 and meta["m"] == 1
         assert meta["omega"] == pytest.approx(2 * np.pi) and meta["g"] == pytest.approx(9.81)
