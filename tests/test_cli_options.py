@@ -184,6 +184,7 @@ CASES = {
         "--chunk-size": [(["--chunk-size", "4"], None)],
         "--multipliers": [(["--multipliers"], None)],
         "--state": [(["--state"], None), (["--no-state"], None)],
+        "--coexistence": [(["--coexistence"], None)],
         "--quiet": [(["--out", "{out}/s.npz"], "without-quiet")],
         "--no-resume": [],
         "--parallel": [(["--parallel", "mesh"], None)],
