@@ -36,7 +36,8 @@ orbit exists for ``A >= A_fold`` (:func:`paper_branch_fold`), which replaces the
 an arccos argument reached 1. At exactly 45 deg (``tan^2 theta = 1`` to rounding) there is no
 pole: the paper's branch is the square wedge's ``rho = 1`` (38), which ends where an arccos
 argument reaches 1 (there it crosses the branch ``A(rho) = |K|/|cos(delta/2)|`` of orbits whose
-edges move in opposite senses at their impacts); that is the default there. :func:`all_period_two` returns every root in the orbit's identity
+edges move in opposite senses at their impacts); that is the default there. :func:`all_period_two`
+returns every root in the orbit's identity
 range ``2m - 3 < (2m - 1) rho < 2m + 1``, ``0 < rho < 2n/(2m - 1)``.
 
 Every solve runs a fixed number of safeguarded Newton steps (no Python loop, no sampling that
@@ -55,8 +56,8 @@ import numpy as np
 from jax import Array
 
 from .newton import wrap_angle
-from .orbits import TWO_PI, _phase_arguments, steady_state
-from .params import STANDARD_GRAVITY, as_array
+from .params import STANDARD_GRAVITY, TWO_PI, as_array
+from .steady import _phase_arguments, steady_state
 
 KINDS = ("rotational", "linear")
 
@@ -418,7 +419,7 @@ def _piece_curves(kind, n, m, theta, e, omega, g, dtype):
     t = _all_nodes(dtype)
     c = _curve(kind, n, theta, e, omega, g)
     out = []
-    for u_lo, u_hi in _pieces(n, m):
+    for u_lo, _u_hi in _pieces(n, m):
         sign = (-1.0) ** (u_lo + 1)  # sign of sin(delta) = sin(pi (u - k)) = -sin(pi u) on the piece
 
         def b(s, u_lo=u_lo, sign=sign):

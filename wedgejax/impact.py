@@ -10,7 +10,6 @@ import jax.numpy as jnp
 from jax import Array
 
 
-
 def edge_velocity(law, phase: Array, edge: Array, vn_minus: Array, e: Array, theta: Array) -> Array:
     """Return the scaled inward velocity ``s_dot`` of the edge hit under an edge law of :mod:`wedgejax.params`.
 

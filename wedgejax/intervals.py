@@ -20,7 +20,6 @@ from .family import analyse
 from .multipliers import Stability
 from .orbits import rotational_minimum_amplitude
 
-
 BATCH = 256  # points per compiled call of the interval scans (padded), so each model compiles once
 
 

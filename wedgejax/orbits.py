@@ -14,11 +14,11 @@ from __future__ import annotations
 import math
 from typing import Any, NamedTuple
 
-import jax
 import jax.numpy as jnp
 from jax import Array
 
 from . import registry
+from .amplitude_curve import branch_phases, paper_branch_rho, tolerance
 from .newton import newton, wrap_angle
 from .params import (
     STANDARD_GRAVITY,
@@ -36,6 +36,7 @@ from .params import (
 from .precision import warn_if_single
 from .protocol import wrap_angles
 from .reasons import Reason, first_reason
+from .steady import Steady, _phase_arguments, square_steady_state, steady_state  # noqa: F401 (public here too)
 
 
 class Orbit(NamedTuple):
@@ -145,44 +146,6 @@ def square_period_two(vn, vr, g=STANDARD_GRAVITY, e=1.0) -> Orbit:
 # ----------------------------------------------------------------------------------------
 
 
-class Steady(NamedTuple):
-    """Steady state of an (n, m, rho) orbit, eqs. (44)-(51) (independent of the actuation model)."""
-
-    vr: Array  # radial velocity after the right impact (50)
-    vn_right: Array  # (48)
-    vn_left: Array  # (49)
-    r: Array  # (51)
-    dt_right: Array  # right to left, (44)
-    dt_left: Array  # left to right, (37) - (44)
-
-
-def steady_state(n: int, m: int, rho, theta, omega, g=STANDARD_GRAVITY) -> Steady:
-    """Return the steady state (44)-(51) of the (n, m, rho) orbit.
-
-    Frequency locking: ``dt_r + dt_l = 2 pi n / omega`` (37) and ``dt_r = (2m - 1) rho pi / omega`` (44).
-    """
-    rho, theta, omega, g = map(as_array, (rho, theta, omega, g))
-    a2 = jnp.tan(theta) ** 2
-    q = (2 * m - 1) * rho / (2 * n)
-    scale = n * jnp.pi * g / omega
-    vn_r = scale * ((a2 - 1.0) * q + 1.0) / a2  # (48)
-    vn_l = scale * ((1.0 - a2) * q + a2) / a2  # (49)
-    vr = -jnp.pi * g / omega * (n - (2 * m - 1) * rho)  # (50)
-    r = g * (1.0 + a2) / (4.0 * a2) * (jnp.pi / omega) ** 2 * (2 * m - 1) * rho * (2 * n - (2 * m - 1) * rho)  # (51)
-    dt_r = (2 * m - 1) * rho * jnp.pi / omega
-    dt_l = (2 * n - (2 * m - 1) * rho) * jnp.pi / omega
-    return Steady(vr, vn_r, vn_l, r, dt_r, dt_l)
-
-
-def square_steady_state(n: int, m: int, omega, g=STANDARD_GRAVITY) -> Steady:
-    """Return the (n, m) orbit of the square wedge, eqs. (39)-(42) (Table I)."""
-    omega, g = as_array(omega), as_array(g)
-    vn = n * jnp.pi * g / omega  # (40)
-    vr = -(n - 2 * m + 1) * jnp.pi * g / omega  # (41)
-    r = g / 2.0 * (jnp.pi / omega) ** 2 * (2 * m - 1) * (2 * n - 2 * m + 1)  # (42)
-    return Steady(vr, vn, vn, r, (2 * m - 1) * jnp.pi / omega, (2 * n - 2 * m + 1) * jnp.pi / omega)
-
-
 def table_one(n_max: int = 5) -> list[dict]:
     """Return Table I: for each ``1 <= m <= n <= n_max`` the flight-time ratio of the square wedge.
 
@@ -208,18 +171,7 @@ def _arccos_checked(c):
     return jnp.arccos(jnp.clip(c, -1.0, 1.0)), ok
 
 
-def _phase_arguments(kind: str, st: Steady, theta, e, amplitude, omega):
-    """Return the cosines ``(c_r, c_l)`` of the steady impact phases, (24) / (53): ``cos phi = c``."""
-    if kind == "rotational":
-        k = jnp.tan(theta) / ((1.0 + e) * st.r * amplitude * omega)
-    else:
-        k = jnp.sin(theta) / ((1.0 + e) * amplitude * omega)
-    return k * (st.vn_right - e * st.vn_left), k * (st.vn_left - e * st.vn_right)
-
-
 def _branch(kind: str, st: Steady, theta, e, amplitude, omega, advance):
-    from .amplitude_curve import branch_phases, tolerance
-
     c_r, c_l = _phase_arguments(kind, st, theta, e, amplitude, omega)
     # delta = omega dt_r + pi; ``advance`` = delta / pi (mod 2), exact where the caller knows rho.
     advance = omega * st.dt_right / jnp.pi + 1.0 if advance is None else advance
@@ -297,14 +249,10 @@ def _solve_rho(kind, n, m, theta, e, amplitude, omega, g):
     on ``amplitude`` brackets the root, then a few safeguarded Newton steps run inside
     ``custom_root``, so ``rho`` is differentiable in the parameters.
     """
-    from .amplitude_curve import paper_branch_rho
-
     return paper_branch_rho(kind, n, m, theta, e, amplitude, omega, g)
 
 
 def _actuated_orbit(kind: str, n: int, m: int, theta, e, amplitude, omega, g, rho):
-    from .amplitude_curve import tolerance
-
     theta, e, amplitude, omega, g = map(as_array, (theta, e, amplitude, omega, g))
     phases = linear_phases if kind == "linear" else rotational_phases
     period_one = n == 2 * m - 1

@@ -34,7 +34,8 @@ class Reason(enum.IntEnum):
 
 _TEXT = {
     Reason.OK: "orbit exists",
-    Reason.BELOW_MINIMUM_AMPLITUDE: "amplitude below the minimum: an arccos argument beyond 1, or below the fold of A(rho)",
+    Reason.BELOW_MINIMUM_AMPLITUDE: ("amplitude below the minimum: an arccos argument beyond 1, "
+                                     "or below the fold of A(rho)"),
     Reason.NONPOSITIVE_FLIGHT_TIME: "non-positive flight time",
     Reason.NONPOSITIVE_POSITION: "impact position at or beyond the vertex (R <= 0)",
     Reason.SAME_EDGE_FIRST: "ball falls back on the edge it left before reaching the other",

@@ -104,7 +104,8 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
 
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(12.0, 5.0), gridspec_kw={"width_ratios": [1.35, 1]})
     data = {"figure": "Fig. 11", "n": N, "m": M,
-            "model": "rotational (small-amplitude, Section V), rho from (52) on the paper's branch continued to the fold",
+            "model": ("rotational (small-amplitude, Section V), rho from (52) on the paper's branch "
+                      "continued to the fold"),
             "classes": {str(int(s)): LABELS[int(s)] for s in Stability},
             "units": {"theta": "deg", "amplitude": "deg"}, "theta_deg": theta_deg, "amplitude_deg": amp_deg,
             "perturbation": {"size": PERTURBATION, "periods": PERIODS, "theta_deg": p_theta, "amplitude_deg": p_amp},
@@ -194,8 +195,8 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
     handles.append(plt.Line2D([], [], color="k", ls=":", label="theta = 45 deg (the slice of Fig. 8(b))"))
     ax.set_xlim(*THETA_RANGE)
     ax.set_ylim(*AMPLITUDE_RANGE)
-    ax.set_xlabel("impact angle theta [deg]")
-    ax.set_ylabel("rotation amplitude A [deg]")
+    ax.set_xlabel(r"impact angle $\theta$ [deg]")
+    ax.set_ylabel(r"vibration amplitude $A$ [deg]")
     ax.set_title("Fig. 11 — (n, m) = (2, 1) period-two orbit, rotational wedge", fontsize=9.5)
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.11), ncol=2, fontsize=7.5)
     if np.isfinite(lo):

@@ -339,7 +339,7 @@ def _amplitude_unit(meta: dict) -> str:
     unit = meta.get("units", {}).get("amplitude")
     if unit in ("rad", "m"):
         return unit
-    from .family import amplitude_unit
+    from ..registry import amplitude_unit
 
     return amplitude_unit(meta.get("model", "rotational"))
 
