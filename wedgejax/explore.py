@@ -40,7 +40,7 @@ CLASS_COLOURS = ("#8fd18f", "#f2d16b", "#d4d4d4", "#6b6b6b")
 CLASS_NAMES = ("stable", "marginal", "unstable", "no orbit")
 BOUNDARY_COLOURS = {"fold": "#1f4fd1", "flip": "#d62728", "neimark-sacker": "#9b30c8", "existence": "#000000",
                     "other": "#ff7f0e"}
-BOUNDARY_NAMES = {"fold": "fold (+1)", "flip": "flip (−1)", "neimark-sacker": "Neimark–Sacker",
+BOUNDARY_NAMES = {"fold": "fold or branch point (+1)", "flip": "flip (−1)", "neimark-sacker": "Neimark–Sacker",
                   "existence": "existence", "other": "untyped"}
 # The wedge billiards of wedgejax.family (the bouncing ball has no wedge to draw).
 WEDGE_MODELS = ("rotational", "linear", "square", "exact")
@@ -927,7 +927,8 @@ class Explorer:
         self._redraw()
 
     def _amp_label(self) -> str:
-        return r"amplitude $A$ [deg]" if amplitude_unit(self.view.model) == "deg" else r"amplitude $A$ [m]"
+        unit = "deg" if amplitude_unit(self.view.model) == "deg" else "m"
+        return rf"vibration amplitude $A$ [{unit}]"
 
     def _draw_atlas(self) -> None:
         from matplotlib.colors import ListedColormap
@@ -959,7 +960,7 @@ class Explorer:
             lc = LineCollection([b["points"]], colors=BOUNDARY_COLOURS[b["type"]], linewidths=1.8, zorder=3)
             ax.add_collection(lc, autolim=False)
             self.boundary_lines.append(lc)
-        ax.set_xlabel(r"edge angle $\theta$ [deg]")
+        ax.set_xlabel(r"impact angle $\theta$ [deg]")
         ax.set_ylabel(self._amp_label())
         ax.set_title(f"{v.model} $({v.n},\\,{v.m})$ orbit, $e = {v.e:.3g}$", fontsize=10)
         # Legend in its own axes beside the atlas: it never covers the data.
