@@ -32,6 +32,18 @@ def _range(text: str):
     return lo, hi
 
 
+def _ball_cascade_range(args):
+    """Return the default amplitude range [m] of the ball: from just above its existence limit
+    Gamma = n pi (1 - e)/(1 + e) to 8 % past the closed-form period-one flip
+    Gamma = sqrt((n pi (1 - e)/(1 + e))^2 + 1), which holds the whole period-doubling cascade."""
+    if not (0 <= args.e < 1) or not (args.omega > 0 and args.g > 0):
+        raise UserError("need 0 <= e < 1, omega > 0 and g > 0 for the ball's default amplitude range")
+    edge = args.n * math.pi * (1 - args.e) / (1 + args.e)
+    flip = math.sqrt(edge**2 + 1)
+    metres = args.g / args.omega**2  # amplitude per unit of Gamma = A omega^2 / g
+    return max(1.02 * edge, 0.5 * flip) * metres, 1.08 * flip * metres
+
+
 def _run_branch(args) -> int:
     from .branch import diagram
 
@@ -39,7 +51,12 @@ def _run_branch(args) -> int:
         raise UserError(f"unknown model {args.model!r}; choose one of: {', '.join(MODELS)}")
     if not (0 < args.theta < 90) or not (0 <= args.e <= 1) or args.n < 1 or not (1 <= args.m <= args.n):
         raise UserError("need 0 < theta < 90, 0 <= e <= 1, 1 <= m <= n")
-    lo, hi = _range(args.amplitude)
+    if args.amplitude is None:
+        if args.model != "ball":
+            raise UserError(f"--amplitude START:STOP is needed for --model {args.model}")
+        lo, hi = _ball_cascade_range(args)
+    else:
+        lo, hi = _range(args.amplitude)
     if args.model == "rotational":
         lo, hi = np.deg2rad(lo), np.deg2rad(hi)
     report = diagram(args.model, args.n, args.m, float(np.deg2rad(args.theta)), args.e, float(lo), float(hi),
@@ -112,7 +129,9 @@ def register(subparsers) -> None:
     p.add_argument("--m", type=int, default=1, help="index 1 <= m <= n")
     p.add_argument("--theta", type=float, default=30.0, help="edge angle from the vertical, degrees")
     p.add_argument("--e", type=float, default=0.5, help="coefficient of restitution")
-    p.add_argument("--amplitude", required=True, help="START:STOP (degrees for rotational, metres otherwise)")
+    p.add_argument("--amplitude", default=None,
+                   help="START:STOP (degrees for rotational, metres otherwise); for ball the default runs "
+                        "from its existence limit to 8%% past the period-one flip (the whole cascade)")
     p.add_argument("--follow-flips", type=int, default=0, help="flips to switch onto (period doubling)")
     p.add_argument("--omega", type=float, default=2.0 * math.pi, help="drive frequency, rad/s")
     p.add_argument("--g", type=float, default=9.81, help="gravity, m/s^2")
