@@ -185,6 +185,7 @@ CASES = {
         "--multipliers": [(["--multipliers"], None)],
         "--state": [(["--state"], None), (["--no-state"], None)],
         "--coexistence": [(["--coexistence"], None)],
+        "--no-radius": [(["--no-radius"], None)],
         "--quiet": [(["--out", "{out}/s.npz"], "without-quiet")],
         "--no-resume": [],
         "--parallel": [(["--parallel", "mesh"], None)],

@@ -366,3 +366,13 @@ def test_point_function_falls_back_to_analyse_without_the_fused_kernel(monkeypat
             np.testing.assert_array_equal(getattr(a, name), getattr(plain, name), err_msg=name)
         np.testing.assert_allclose(a.spectral_radius, plain.spectral_radius, rtol=1e-12)
     assert without.metadata["key"] != fused.metadata["key"] or sw.family._fused_kernel("rotational", 1, 1) is None
+
+
+def test_without_the_radius_the_classes_are_the_same_and_the_radius_is_nan():
+    """radius=False skips the characteristic polynomial's roots (the fused kernel's costliest part)."""
+    th, am = np.linspace(20, 50, 7) * DEG, np.linspace(5, 30, 9) * DEG
+    full = sweep("rotational", 1, 1, th, 0.5, am, progress=False, state=False)
+    bare = sweep("rotational", 1, 1, th, 0.5, am, progress=False, state=False, radius=False)
+    np.testing.assert_array_equal(bare.stability, full.stability)
+    np.testing.assert_array_equal(bare.exists, full.exists)
+    assert np.all(np.isnan(bare.spectral_radius)) and np.any(np.isfinite(full.spectral_radius))

@@ -95,7 +95,7 @@ def _run_sweep(args) -> int:
                       amplitude_to_internal(args.model, amplitude), omega=args.omega, g=args.g,
                       chunk_size=args.chunk_size, multipliers=args.multipliers, state=args.state,
                       progress=False if args.quiet else None, out=args.out, parallel=args.parallel,
-                      resume=not args.no_resume, coexistence=args.coexistence)
+                      resume=not args.no_resume, coexistence=args.coexistence, radius=not args.no_radius)
     except SweepError as err:
         raise UserError(str(err)) from None
     except KeyboardInterrupt:
@@ -126,6 +126,9 @@ def register(subparsers) -> None:
     p.add_argument("--multipliers", action="store_true", help="also store the complex multipliers")
     p.add_argument("--state", action=argparse.BooleanOptionalAction, default=None,
                    help="store the fixed points and flight times (default: for grids of at most 1e7 points)")
+    p.add_argument("--no-radius", action="store_true",
+                   help="do not compute the spectral radius (stored as NaN; the classes are the same): the "
+                        "fused period-one kernel is then many times faster")
     p.add_argument("--coexistence", action="store_true", help="also store, per point, how many orbits of the family "
                    "exist (every root of A(rho), both phase signs of period-one orbits) and how many are stable "
                    "(arrays orbits, stable_orbits; models rotational, linear, square)")

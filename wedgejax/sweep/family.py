@@ -135,7 +135,7 @@ def _check(model, n, m, theta, e, amplitude, omega, g):
 # ----------------------------------------------------------------------------------------
 
 
-def _fused_kernel(model: str, n: int, m: int) -> Callable | None:
+def _fused_kernel(model: str, n: int, m: int, radius: bool = True) -> Callable | None:
     """Return :func:`wedgejax.kernels.point_function` for the orbit where that module covers it, else None."""
     if not FUSED_KERNEL:
         return None
@@ -144,12 +144,12 @@ def _fused_kernel(model: str, n: int, m: int) -> Callable | None:
     except ImportError:
         return None
     fused = getattr(kernels, "point_function", None)
-    return None if fused is None else fused(model, n, m)
+    return None if fused is None else fused(model, n, m, radius=radius)
 
 
 @functools.cache
 def _point_function(model: str, n: int, m: int, with_state: bool, with_multipliers: bool,
-                    coexistence: bool = False) -> Callable:
+                    coexistence: bool = False, radius: bool = True) -> Callable:
     """Return the per-point function of a family sweep (one object per key, so compilations are reused).
 
     ``point(theta, e, amplitude, omega, g)`` returns ``exists`` (bool), ``reason`` and ``stability``
@@ -157,12 +157,15 @@ def _point_function(model: str, n: int, m: int, with_state: bool, with_multiplie
     ``multipliers`` (d,). Without state and multipliers the fused kernel of :mod:`wedgejax.kernels`
     is used where it covers the orbit (same outputs, one fused program). ``coexistence``: also
     ``orbits`` and ``stable_orbits`` (int8), how many orbits of the family exist at the point and
-    how many of them are stable (:func:`wedgejax.coexistence.count_stable`).
+    how many of them are stable (:func:`wedgejax.coexistence.count_stable`). ``radius=False``: the
+    spectral radius is NaN (the fused kernel then skips the roots of the characteristic polynomial,
+    most of its cost; the classes come from the Schur-Cohn test either way).
     """
     if coexistence:
-        return _coexistence_point(_point_function(model, n, m, with_state, with_multipliers), model, n, m)
+        return _coexistence_point(_point_function(model, n, m, with_state, with_multipliers, radius=radius),
+                                  model, n, m)
     if not (with_state or with_multipliers):
-        fused = _fused_kernel(model, n, m)
+        fused = _fused_kernel(model, n, m, radius)
         if fused is not None:
             return fused
 
@@ -172,7 +175,7 @@ def _point_function(model: str, n: int, m: int, with_state: bool, with_multiplie
             "exists": a.exists,
             "reason": a.reason.astype(jnp.int8),
             "stability": a.stability.astype(jnp.int8),
-            "spectral_radius": a.spectral_radius,
+            "spectral_radius": a.spectral_radius if radius else jnp.full_like(a.spectral_radius, jnp.nan),
         }
         if with_state:
             out["state"] = jnp.stack(jnp.broadcast_arrays(*a.state), axis=-1)
@@ -199,7 +202,7 @@ def _coexistence_point(base: Callable, model: str, n: int, m: int) -> Callable:
 
 
 def sweep_key(model, n, m, theta, e, amplitude, omega, g, chunk_size, with_state, with_multipliers,
-              coexistence: bool = False) -> str:
+              coexistence: bool = False, radius: bool = True) -> str:
     """Return the hash naming a sweep: every argument that changes a stored number."""
     from .. import __version__
 
@@ -211,6 +214,8 @@ def sweep_key(model, n, m, theta, e, amplitude, omega, g, chunk_size, with_state
         desc["kernel"] = "fused"  # another program: its chunks are not mixed with analyse's
     if coexistence:  # only when set: the keys of sweeps without it are unchanged
         desc["coexistence"] = True
+    if not radius:
+        desc["spectral_radius"] = False
     h.update(json.dumps(desc, sort_keys=True).encode())
     for arr in (theta, e, amplitude):
         a = np.ascontiguousarray(arr, dtype=np.float64)
@@ -222,7 +227,7 @@ def sweep_key(model, n, m, theta, e, amplitude, omega, g, chunk_size, with_state
 def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0 * np.pi, g: float = STANDARD_GRAVITY,
           chunk_size: int = 100_000, multipliers: bool = False, state: bool | None = None, progress=None,
           out: str | os.PathLike | None = None, devices=None, parallel: str = "devices", resume: bool = True,
-          coexistence: bool = False) -> Atlas:
+          coexistence: bool = False, radius: bool = True) -> Atlas:
     """Return the :class:`Atlas` of the (n, m) orbits of ``model`` on the grid ``theta x e x amplitude``.
 
     ``theta`` [rad], ``e`` and ``amplitude`` [rad for rotational/exact, m for linear/square] are each
@@ -247,6 +252,8 @@ def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0
     on each device's block (bit-identical to one device), ``"mesh"`` one ``shard_map`` program over
     a :class:`jax.sharding.Mesh` (the same classes, floats within a few ulp).
 
+    ``radius=False``: skip the spectral radius (NaN in the atlas; the classes are the same), many
+    times faster where :mod:`wedgejax.kernels` covers the orbit.
     ``coexistence``: also count, per point, every orbit of the family and the stable ones
     (``atlas.orbits``, ``atlas.stable_orbits``, int8; :func:`wedgejax.coexistence.count_stable`:
     every root of ``A(rho)``, both phase signs of period-one orbits); models rotational, linear,
@@ -267,10 +274,14 @@ def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0
     with_state = (total <= STATE_AUTO_LIMIT) if state is None else bool(state)
     with_multipliers = bool(multipliers)
     chunk = _effective_chunk(chunk_size, total)  # chunk boundaries are part of the key
-    key = sweep_key(model, n, m, theta, e, amplitude, omega, g, chunk, with_state, with_multipliers, coexistence)
+    radius = bool(radius)
+    key = sweep_key(model, n, m, theta, e, amplitude, omega, g, chunk, with_state, with_multipliers, coexistence,
+                    radius)
     metadata = _metadata(model, n, m, theta, e, amplitude, omega, g, key, with_state, with_multipliers, chunk)
     if coexistence:
         metadata["coexistence"] = True
+    if not radius:
+        metadata["spectral_radius"] = "not computed (radius=False): NaN"
 
     store = None
     path = None
@@ -289,7 +300,7 @@ def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0
         store = ChunkStore(Path(str(path) + ".partial") / key[:20], description, reuse=resume,
                            delay=CHECKPOINT_SECONDS)
 
-    point = _point_function(model, n, m, with_state, with_multipliers, coexistence)
+    point = _point_function(model, n, m, with_state, with_multipliers, coexistence, radius)
     label = f"{model} ({n}, {m})"
     try:
         results, run = map_grid(point, (theta, e, amplitude), (omega, g), chunk_size=chunk, devices=devices,
