@@ -418,10 +418,10 @@ def test_stable_intervals_shift_up_and_converge_to_the_small_angle_ones_at_high_
         assert len(s) == len(x) == 1
         (s,), (x,) = s, x
         a_min = float(wj.orbits.rotational_minimum_amplitude(1, 30 * DEG, e))
-        # The interval opens just above the minimum amplitude (58) with a fold and closes with a
+        # The interval opens just above the minimum amplitude (58) with a branch point and closes with a
         # Neimark-Sacker pair, in both models.
         assert a_min < s.lo < 1.1 * a_min and a_min < x.lo < 1.1 * a_min
-        assert (s.lo_kind, s.hi_kind, x.lo_kind, x.hi_kind) == ("fold", "neimark-sacker") * 2
+        assert (s.lo_kind, s.hi_kind, x.lo_kind, x.hi_kind) == ("branch-point", "neimark-sacker") * 2
         # The multipliers at the ends sit on the unit circle (independent of the bisection).
         for model, a in (("rotational", s.hi), ("exact", x.hi), ("exact", x.lo)):
             _, rho, _, _ = ex.classify(model, 1, 1, 30 * DEG, e, a)

@@ -59,7 +59,7 @@ class Interval(NamedTuple):
     """A stable interval of amplitudes [rad] and the kind of boundary at each end.
 
     Kinds: ``"existence"`` (no orbit on the other side: below the minimum amplitude (58), or an
-    edge out of range), ``"fold"`` (a real multiplier through +1), ``"flip"`` (through -1),
+    edge out of range), ``"branch-point"`` (a real multiplier through +1 on a family that does not turn), ``"flip"`` (through -1),
     ``"neimark-sacker"`` (a complex pair through the unit circle), ``"scan"`` (the end of the scan).
     """
 
@@ -75,7 +75,9 @@ def _boundary_kind(other_stability, multipliers) -> str:
     z = multipliers[np.argmax(np.abs(multipliers))]
     if abs(z.imag) > 1e-6:
         return "neimark-sacker"
-    return "fold" if z.real > 0 else "flip"
+    # A real multiplier through +1 with the orbit on both sides: the family does not turn there, so it
+    # is a branch point (wedgejax.boundary types it the same way), not a fold.
+    return "branch-point" if z.real > 0 else "flip"
 
 
 def stable_amplitude_intervals(model: str, n: int, m: int, theta, e, *, a_max: float = np.deg2rad(30.0),

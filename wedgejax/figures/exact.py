@@ -261,7 +261,7 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
             ax.loglog(x, [abs(c[key]) for c in pts], marker=marks[t], ms=4, color=col, lw=1)
     xs = np.array([0.2, 0.005])
     ax.loglog(xs, 2.0 * xs**2, color="0.4", ls=":")
-    handles = [Line2D([], [], color="#1f77b4", lw=1, label="lower end (fold)"),
+    handles = [Line2D([], [], color="#1f77b4", lw=1, label="lower end (branch point, +1)"),
                Line2D([], [], color="#d62728", lw=1, label="upper end (Neimark–Sacker)")]
     handles += [Line2D([], [], color="0.4", ls="none", marker=marks[t], label=rf"$\theta$ = {t:g}°") for t in THETAS]
     handles.append(Line2D([], [], color="0.4", ls=":", label=r"slope 2: $2(1 - e)^2$"))
