@@ -90,7 +90,7 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
             "existence_edge_deg": [float(amp_deg[col[0]]) if col.size else None
                                    for col in (np.flatnonzero(row > 0) for row in orbits)],
         })
-    np.atleast_1d(axes)[0].set_ylabel(r"rotation amplitude $A$ [deg]")
+    np.atleast_1d(axes)[0].set_ylabel(r"vibration amplitude $A$ [deg]")
     handles = [plt.Rectangle((0, 0), 1, 1, facecolor=c, edgecolor="0.5", lw=0.5, label=name)
                for c, name in zip(COLOURS, NAMES)]
     handles.append(plt.Line2D([], [], color="0.35", lw=0.7, label="the number of orbits changes (a fold)"))
