@@ -135,15 +135,23 @@ def test_observation_files_in_every_accepted_form(tmp_path):
             ex.read_observations(bad)  # LOW > HIGH; not THETA:LOW:HIGH; no amplitude_deg column
 
 
+def compilations() -> int:
+    """Return how many atlas programs the sweep engine has compiled so far (its executable cache's misses)."""
+    from wedgejax.sweep import engine
+
+    return engine._executable.cache_info().misses
+
+
 def test_zoom_recomputes_the_atlas_as_a_fresh_sweep_without_recompiling(explorer):
     from wedgejax.sweep import sweep
 
+    before = compilations()
     scroll(explorer, 45.0, 12.0, step=2)  # zoom in by 1.5^2 about the cursor
     a = explorer.atlas
     x0, x1 = explorer.ax_atlas.get_xlim()
     assert (a.theta[0], a.theta[-1]) == pytest.approx((x0, x1)) and x1 - x0 == pytest.approx(40.0 / 2.25)
     assert a.stability.shape == (RES, RES)  # the same resolution: a finer grid, not larger pixels
-    assert a.run["compile_seconds"] == 0.0  # the compiled atlas was reused
+    assert compilations() == before  # the compiled atlas was reused
     fresh = sweep("rotational", 1, 1, a.theta * DEG, 0.5, a.amplitude * DEG, state=False)
     assert np.array_equal(a.stability, fresh.stability[:, 0, :])
     assert np.allclose(a.spectral_radius, fresh.spectral_radius[:, 0, :], rtol=1e-12, equal_nan=True)
@@ -151,6 +159,7 @@ def test_zoom_recomputes_the_atlas_as_a_fresh_sweep_without_recompiling(explorer
     from matplotlib.backend_bases import NavigationToolbar2
 
     canvas, ax = explorer.fig.canvas, explorer.ax_atlas
+    before = compilations()
     toolbar = NavigationToolbar2(canvas)
     toolbar.zoom()
     corners = [ax.transData.transform(p) for p in ((40.0, 10.0), (46.0, 16.0))]
@@ -164,7 +173,7 @@ def test_zoom_recomputes_the_atlas_as_a_fresh_sweep_without_recompiling(explorer
     assert (a.theta[0], a.theta[-1], a.amplitude[0], a.amplitude[-1]) == (*ax.get_xlim(), *ax.get_ylim())
     assert a.theta[[0, -1]] == pytest.approx([40.0, 46.0], abs=0.1)  # to the pixel
     assert a.amplitude[[0, -1]] == pytest.approx([10.0, 16.0], abs=0.1)
-    assert explorer.atlas.run["compile_seconds"] == 0.0
+    assert compilations() == before
     key(explorer, "h")
     assert explorer.atlas.view.theta == WINDOW[0]
 
@@ -173,10 +182,11 @@ def test_the_e_slider_moves_the_existence_edge_to_the_minimum_amplitude(explorer
     from wedgejax.orbits import rotational_minimum_amplitude
 
     ax = explorer.ax_slider
+    before = compilations()
     click(explorer, ax, 0.7, 0.5)  # the slider's data coordinates are e
     a = explorer.atlas
     assert explorer.view.e == pytest.approx(0.7) and a.view.e == pytest.approx(0.7)
-    assert a.run["compile_seconds"] == 0.0
+    assert compilations() == before  # a new e is a new argument, not a new program
     a_min = np.rad2deg(np.asarray(rotational_minimum_amplitude(1, a.theta[:, None] * DEG, 0.7)))
     clear = np.abs(a.amplitude[None, :] - a_min) > 1e-9 * a_min
     assert np.array_equal(a.exists[clear], (a.amplitude[None, :] >= a_min)[clear])
@@ -325,8 +335,9 @@ def test_the_orbit_selector_switches_the_family(explorer):
     a_min = np.rad2deg(np.asarray(rotational_minimum_amplitude(2, a.theta[:, None] * DEG, a.view.e)))
     clear = np.abs(a.amplitude[None, :] - a_min) > 1e-9 * a_min
     assert np.array_equal(a.exists[clear], (a.amplitude[None, :] >= a_min)[clear])
-    explorer.orbit_radio.set_active(labels.index("(1, 1)"))
-    assert (explorer.atlas.view.n, explorer.atlas.view.m) == (1, 1) and explorer.atlas.run["compile_seconds"] == 0
+    before = compilations()
+    explorer.orbit_radio.set_active(labels.index("(1, 1)"))  # back to the first family: compiled already
+    assert (explorer.atlas.view.n, explorer.atlas.view.m) == (1, 1) and compilations() == before
 
 
 def test_snapshot_verb_writes_the_opening_view(tmp_path, capsys):
