@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
-import os
 
 from .args import (
     UserError,
@@ -20,30 +18,20 @@ from .args import (
 from .boundary import default_range
 
 
-def _observations(text: str) -> list:
-    """Parse ``THETA:LOW:HIGH,...`` or a JSON file ``[{"theta_deg": .., "interval": [lo, hi]}, ...]``."""
-    if os.path.isfile(text):
-        try:
-            with open(text) as fh:
-                rows = json.load(fh)
-            items = [(float(r["theta_deg"]), float(r["interval"][0]), float(r["interval"][1])) for r in rows]
-        except (OSError, ValueError, KeyError, TypeError, IndexError) as err:
-            raise UserError(f"--observations {text}: expected a JSON list of "
-                            f'{{"theta_deg": ..., "interval": [low, high]}} ({err})') from None
-    else:
-        items = []
-        for chunk in str(text).split(","):
-            parts = chunk.strip().split(":")
-            try:
-                theta, low, high = (float(p) for p in parts)
-            except ValueError:
-                raise UserError(f"--observations: {chunk!r} is not THETA:LOW:HIGH (and no such file)") from None
-            items.append((theta, low, high))
-    for theta, low, high in items:
-        if not (math.isfinite(low) and math.isfinite(high) and 0 < low < high):
-            raise UserError(f"--observations: interval [{low:g}, {high:g}] at theta = {theta:g} needs 0 < LOW < HIGH")
+def _observations(text: str, model: str) -> list:
+    """Return the observed stable intervals ``[(theta_deg, low, high)]`` of ``--observations``.
+
+    ``THETA:LOW:HIGH,...`` or a file in any of the forms of :func:`wedgejax.observations.read_observations`
+    (the explorer reads the same files); tested points count where two or more stable ones share an angle.
+    """
+    from ..observations import read_observations
+
+    try:
+        items = read_observations(text, model).for_calibration()
+    except ValueError as err:
+        raise UserError(f"--{err}") from None  # "--observations SOURCE: what is wrong"
     if not items:
-        raise UserError("--observations: give at least one THETA:LOW:HIGH")
+        raise UserError("--observations: give at least one THETA:LOW:HIGH (or two stable points at one angle)")
     if len(items) > 1000:
         raise UserError(f"--observations: {len(items)} intervals, more than 1000")
     return items
@@ -57,7 +45,7 @@ def _run(args) -> int:
     import numpy as np
 
     fam = family(args.model)
-    items = _observations(args.observations)
+    items = _observations(args.observations, args.model)
     amp_range = parse_interval(args.amplitude_range or default_range(args.model, "amplitude"), "amplitude-range")
     e0 = parse_number(args.e0, "e0")
     if not 0.0 < e0 < 1.0:
