@@ -44,13 +44,26 @@ def _ball_cascade_range(args):
     return max(1.02 * edge, 0.5 * flip) * metres, 1.08 * flip * metres
 
 
+def _check(args, models) -> None:
+    """Refuse an unknown model or a bad drive with one message naming the bad value."""
+    from .params import check_orbit_indices, check_positive, check_restitution, check_theta_deg
+
+    if args.model not in models:
+        raise UserError(f"unknown model {args.model!r}; choose one of: {', '.join(models)}")
+    try:
+        check_orbit_indices(args.n, args.m)
+        check_theta_deg(args.theta)
+        check_restitution(args.e)
+        check_positive(args.omega, "omega")
+        check_positive(args.g, "g")
+    except ValueError as err:
+        raise UserError(str(err)) from None
+
+
 def _run_branch(args) -> int:
     from .branch import diagram
 
-    if args.model not in MODELS:
-        raise UserError(f"unknown model {args.model!r}; choose one of: {', '.join(MODELS)}")
-    if not (0 < args.theta < 90) or not (0 <= args.e <= 1) or args.n < 1 or not (1 <= args.m <= args.n):
-        raise UserError("need 0 < theta < 90, 0 <= e <= 1, 1 <= m <= n")
+    _check(args, MODELS)
     if args.amplitude is None:
         if args.model != "ball":
             raise UserError(f"--amplitude START:STOP is needed for --model {args.model}")
@@ -96,10 +109,7 @@ def _plot(report: dict, path: str) -> None:
 def _run_orbits(args) -> int:
     from .branch import all_orbits
 
-    if args.model not in ("rotational", "linear"):
-        raise UserError(f"--model {args.model}: orbits knows rotational and linear")
-    if not (0 < args.theta < 90) or not (0 <= args.e <= 1) or args.n < 1 or not (1 <= args.m <= args.n):
-        raise UserError("need 0 < theta < 90, 0 <= e <= 1, 1 <= m <= n")
+    _check(args, ("rotational", "linear"))
     amplitude = np.deg2rad(args.amplitude) if args.model == "rotational" else args.amplitude
     offsets = None
     if args.offsets:
@@ -120,21 +130,27 @@ def _run_orbits(args) -> int:
     return 0
 
 
+def _drive_arguments(p, models: str, n_help: str) -> None:
+    """Add the arguments that ``branch`` and ``orbits`` share: the family and the drive, with units."""
+    p.add_argument("--model", default="rotational", help=models)
+    p.add_argument("--n", type=int, default=1, help=n_help)
+    p.add_argument("--m", type=int, default=1, help="index 1 <= m <= n")
+    p.add_argument("--theta", type=float, default=30.0, help="edge angle from the vertical, degrees")
+    p.add_argument("--e", type=float, default=0.5, help="coefficient of restitution")
+    p.add_argument("--omega", type=float, default=2.0 * math.pi, help="drive frequency, rad/s")
+    p.add_argument("--g", type=float, default=9.81, help="gravity, m/s^2")
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser("branch", help="an orbit followed as a branch: special points, branch switching",
                               description="Follow an orbit along the amplitude by pseudo-arclength continuation, "
                               "typing its special points (fold, branch-point, flip, neimark-sacker, existence).")
-    p.add_argument("--model", default="rotational", help="rotational (deg), linear (m) or ball (m)")
-    p.add_argument("--n", type=int, default=1, help="frequency-locking index n (for ball: drive periods per bounce)")
-    p.add_argument("--m", type=int, default=1, help="index 1 <= m <= n")
-    p.add_argument("--theta", type=float, default=30.0, help="edge angle from the vertical, degrees")
-    p.add_argument("--e", type=float, default=0.5, help="coefficient of restitution")
+    _drive_arguments(p, "rotational (deg), linear (m) or ball (m)",
+                     "frequency-locking index n (for ball: drive periods per bounce)")
     p.add_argument("--amplitude", default=None,
                    help="START:STOP (degrees for rotational, metres otherwise); for ball the default runs "
                         "from its existence limit to 8%% past the period-one flip (the whole cascade)")
     p.add_argument("--follow-flips", type=int, default=0, help="flips to switch onto (period doubling)")
-    p.add_argument("--omega", type=float, default=2.0 * math.pi, help="drive frequency, rad/s")
-    p.add_argument("--g", type=float, default=9.81, help="gravity, m/s^2")
     p.add_argument("--json", action="store_true", help="print the diagram as JSON")
     p.add_argument("--out", help="write the diagram (spectral radius along the branches) to this image")
     p.set_defaults(func=_run_branch)
@@ -142,14 +158,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("orbits", help="every orbit at the drive of the paper's orbit (Newton from many seeds)",
                               description="Find every orbit of period <= the family's at the drive of the paper's "
                               "(n, m) orbit at this amplitude, by Newton from many seeds, deduplicated.")
-    p.add_argument("--model", default="rotational", help="rotational (deg) or linear (m)")
-    p.add_argument("--n", type=int, default=1, help="frequency-locking index n")
-    p.add_argument("--m", type=int, default=1, help="index 1 <= m <= n")
-    p.add_argument("--theta", type=float, default=30.0, help="edge angle from the vertical, degrees")
-    p.add_argument("--e", type=float, default=0.5, help="coefficient of restitution")
+    _drive_arguments(p, "rotational (deg) or linear (m)", "frequency-locking index n")
     p.add_argument("--amplitude", type=float, required=True, help="degrees for rotational, metres for linear")
     p.add_argument("--offsets", help="PHI_R,PHI_L: drive offsets of (64) [rad] instead of the paper's orbit's")
-    p.add_argument("--omega", type=float, default=2.0 * math.pi, help="drive frequency, rad/s")
-    p.add_argument("--g", type=float, default=9.81, help="gravity, m/s^2")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_run_orbits)
