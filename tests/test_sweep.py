@@ -348,14 +348,9 @@ def test_cli_partial_path_taken_by_a_file_is_one_error(tmp_path, capsys):
 
 
 def test_point_function_falls_back_to_analyse_without_the_fused_kernel(monkeypatch, plain):
-    """Without wedgejax.kernels the plain path is used; with it (where it covers the orbit) the same classes."""
-    import sys
-
-    import wedgejax
-
+    """With the fused kernel off the plain path is used; with it (where it covers the orbit) the same classes."""
     sw._point_function.cache_clear()
-    monkeypatch.setitem(sys.modules, "wedgejax.kernels", None)  # as if kernels.py did not exist
-    monkeypatch.delattr(wedgejax, "kernels", raising=False)
+    monkeypatch.setattr(sw.family, "FUSED_KERNEL", False)
     assert sw.family._fused_kernel("rotational", 1, 1) is None
     without = sweep("rotational", 1, 1, THETA, E, AMPLITUDE, chunk_size=CHUNK, state=False, progress=False)
     monkeypatch.undo()

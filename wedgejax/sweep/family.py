@@ -32,7 +32,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..family import MODELS, analyse
+from .. import registry
+from ..family import analyse
 from ..multipliers import LABELS
 from ..params import STANDARD_GRAVITY
 from ..reasons import Reason
@@ -63,27 +64,14 @@ FUSED_KERNEL = True
 __all__ = ["STATE_AUTO_LIMIT", "amplitude_unit", "model_names", "summary", "sweep", "sweep_key"]
 
 
-def _registry():
-    """Return :mod:`wedgejax.registry` where it exists (it names the families), else None."""
-    try:
-        from .. import registry
-    except ImportError:
-        return None
-    return registry
-
-
 def model_names() -> tuple[str, ...]:
     """Return the names of the families a sweep accepts (the ``--model`` names)."""
-    registry = _registry()
-    return tuple(registry.names()) if registry is not None else MODELS
+    return registry.names()
 
 
 def amplitude_unit(model: str) -> str:
     """Return the package's unit of the drive amplitude of ``model``: "rad" or "m"."""
-    registry = _registry()
-    if registry is not None:
-        return registry.get(model).amplitude_unit
-    return "rad" if model in ("rotational", "exact") else "m"  # the built-in families, before the registry
+    return registry.get(model).amplitude_unit
 
 
 # ----------------------------------------------------------------------------------------
@@ -139,12 +127,9 @@ def _fused_kernel(model: str, n: int, m: int, radius: bool = True) -> Callable |
     """Return :func:`wedgejax.kernels.point_function` for the orbit where that module covers it, else None."""
     if not FUSED_KERNEL:
         return None
-    try:
-        from .. import kernels
-    except ImportError:
-        return None
-    fused = getattr(kernels, "point_function", None)
-    return None if fused is None else fused(model, n, m, radius=radius)
+    from .. import kernels
+
+    return kernels.point_function(model, n, m, radius=radius)
 
 
 @functools.cache
@@ -322,8 +307,7 @@ def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0
 def _metadata(model, n, m, theta, e, amplitude, omega, g, key, with_state, with_multipliers, chunk) -> dict:
     from .. import __version__
 
-    registry = _registry()
-    k = registry.get(model).period(n, m) if registry is not None else (1 if n == 2 * m - 1 else 2)
+    k = registry.get(model).period(n, m)
     au = amplitude_unit(model)
     return {
         "format": FORMAT,
