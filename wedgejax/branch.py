@@ -768,22 +768,13 @@ def _with_parameter(params, name: str, value):
 
 
 def _state_of(params, x):
-    """Return the model's state whose coordinate vector is ``x`` (protocol method, else by type)."""
-    if hasattr(params, "state_from_vector"):
-        return params.state_from_vector(x)
-    from .models import BallState
-    from .params import BouncingBall, State
-
-    return (BallState if isinstance(params, BouncingBall) else State).from_vector(x)
+    """Return the model's state whose coordinate vector is ``x`` (the protocol's ``state_from_vector``)."""
+    return params.state_from_vector(x)
 
 
 def _tied(params, state):
-    """Return the drive that follows ``state`` (the paper's offsets (64)); unchanged for other models."""
-    if hasattr(params, "tied"):
-        return params.tied(state)
-    from . import orbits
-
-    return orbits._tied_params(params, state) if hasattr(orbits, "_tied_params") else params
+    """Return the drive that follows ``state`` (:meth:`~wedgejax.protocol.Model.tied`: the paper's offsets (64))."""
+    return params.tied(state)
 
 
 class _OrbitStep(NamedTuple):

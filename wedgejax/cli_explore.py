@@ -11,10 +11,7 @@ from __future__ import annotations
 import math
 import pathlib
 
-try:
-    from .cli import UserError
-except ImportError:  # the cli package while it is being split
-    from .cli.args import UserError
+from .cli import UserError
 
 NON_INTERACTIVE = ("agg", "pdf", "ps", "svg", "cairo", "template")
 

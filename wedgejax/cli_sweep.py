@@ -9,7 +9,6 @@ host or many, share the chunks through ``jax.distributed``.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 
 import numpy as np
@@ -22,21 +21,9 @@ MIN_BYTES_PER_POINT = 11
 
 def _count(text: str) -> int:
     """Return the number of values ``text`` (a number or START:STOP:COUNT) will give, before building them."""
-    try:
-        from .cli import grid_count  # the command line's one range parser, where it exists
-    except ImportError:
-        grid_count = None
-    if grid_count is not None:
-        return grid_count(text)
-    parts = str(text).split(":")
-    if len(parts) == 3:
-        try:
-            count = float(parts[2])
-        except ValueError:
-            return 1  # parse_grid reports it
-        if math.isfinite(count) and count >= 1:
-            return int(count)
-    return 1
+    from .cli import grid_count  # the command line's one range parser
+
+    return grid_count(text)
 
 
 def _check_size(args) -> None:

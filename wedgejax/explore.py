@@ -131,10 +131,8 @@ def view_axes(view: View) -> tuple[np.ndarray, np.ndarray]:
 
 def _map_grid():
     """Return :func:`wedgejax.sweep.map_grid`, the package's batch evaluator over a grid."""
-    try:
-        from .sweep import map_grid
-    except ImportError:  # the sweep package while its __init__ is being written
-        from .sweep.engine import map_grid
+    from .sweep import map_grid
+
     return map_grid
 
 

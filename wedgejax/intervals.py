@@ -59,7 +59,8 @@ class Interval(NamedTuple):
     """A stable interval of amplitudes [rad] and the kind of boundary at each end.
 
     Kinds: ``"existence"`` (no orbit on the other side: below the minimum amplitude (58), or an
-    edge out of range), ``"branch-point"`` (a real multiplier through +1 on a family that does not turn), ``"flip"`` (through -1),
+    edge out of range), ``"branch-point"`` (a real multiplier through +1 on a family that does not turn),
+    ``"flip"`` (through -1),
     ``"neimark-sacker"`` (a complex pair through the unit circle), ``"scan"`` (the end of the scan).
     """
 

@@ -289,12 +289,10 @@ def traced_stable_boundaries(model: str, n: int, m: int, x: str, x_range, y: str
     Neimark-Sacker and existence margins; only the pieces with the stable set on exactly one side
     bound the stable region. ``classify(x, y) -> stable`` (bool arrays) is evaluated a distance
     ``side`` (a fraction of the plane's span) on both sides of each traced point along the curve's
-    normal. Returns None if the continuation module is not installed.
+    normal.
     """
-    try:
-        from wedgejax.continuation import trace_plane
-    except ImportError:
-        return None
+    from wedgejax.continuation import trace_plane
+
     result = trace_plane(model, n, m, x=x, x_range=x_range, y=y, y_range=y_range, fixed=fixed, coarse=coarse)
     span = np.array([x_range[1] - x_range[0], y_range[1] - y_range[0]], dtype=float)
     curves = [c for c in result.curves if len(c.points) >= 2]
