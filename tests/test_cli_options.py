@@ -186,6 +186,8 @@ CASES = {
         "--state": [(["--state"], None), (["--no-state"], None)],
         "--coexistence": [(["--coexistence"], None)],
         "--no-radius": [(["--no-radius"], None)],
+        "--precision": [(["--no-state", "--precision", "mixed"], ("vs", ["--no-state"])),
+                        (["--state", "--precision", "mixed"], REFUSED)],
         "--quiet": [(["--out", "{out}/s.npz"], "without-quiet")],
         "--no-resume": [],
         "--parallel": [(["--parallel", "mesh"], None)],

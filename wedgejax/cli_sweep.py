@@ -15,8 +15,9 @@ import numpy as np
 
 from .cli import UserError, add_model_arguments, amplitude_to_internal, check_model_arguments, parse_grid
 
-# The smallest result a point can have: exists, reason, stability (1 byte each), spectral radius.
-MIN_BYTES_PER_POINT = 11
+# The smallest result a point can have: exists, reason, stability (1 byte each; a sweep without the
+# spectral radius keeps no more). The sweep checks its own need (with the radius, the state) itself.
+MIN_BYTES_PER_POINT = 3
 
 
 def _count(text: str) -> int:
@@ -72,6 +73,11 @@ def _run_sweep(args) -> int:
     amplitude = parse_grid(args.amplitude, "amplitude")
     check_model_arguments(args.model, args.n, args.m, theta_deg, e, amplitude, args.omega, args.g)
     _initialise_distributed(args)
+    if args.precision == "mixed" and (args.state or args.multipliers or args.coexistence):
+        given = [o for o, v in (("--state", args.state), ("--multipliers", args.multipliers),
+                                ("--coexistence", args.coexistence)) if v]
+        raise UserError(f"--precision mixed is the block kernel's, which keeps no {', '.join(given)}: leave "
+                        f"{'it' if len(given) == 1 else 'them'} out or use --precision float64")
     if args.quiet and not args.out:
         raise UserError("--quiet without --out would compute the atlas and show and keep nothing; give --out "
                         "FILE.npz")
@@ -82,7 +88,8 @@ def _run_sweep(args) -> int:
                       amplitude_to_internal(args.model, amplitude), omega=args.omega, g=args.g,
                       chunk_size=args.chunk_size, multipliers=args.multipliers, state=args.state,
                       progress=False if args.quiet else None, out=args.out, parallel=args.parallel,
-                      resume=not args.no_resume, coexistence=args.coexistence, radius=not args.no_radius)
+                      resume=not args.no_resume, coexistence=args.coexistence, radius=not args.no_radius,
+                      precision=args.precision)
     except SweepError as err:
         raise UserError(str(err)) from None
     except KeyboardInterrupt:
@@ -116,6 +123,10 @@ def register(subparsers) -> None:
     p.add_argument("--no-radius", action="store_true",
                    help="do not compute the spectral radius (stored as NaN; the classes are the same): the "
                         "fused period-one kernel is then many times faster")
+    p.add_argument("--precision", choices=("float64", "mixed"), default="float64",
+                   help="float64; or mixed: the block kernel in float32, every point near a decision recomputed in "
+                   "float64, so existence and classes are float64's, the spectral radius is kept in float32 "
+                   "(orbits of the fused kernel, without --state, --multipliers, --coexistence) (default: float64)")
     p.add_argument("--coexistence", action="store_true", help="also store, per point, how many orbits of the family "
                    "exist (every root of A(rho), both phase signs of period-one orbits) and how many are stable "
                    "(arrays orbits, stable_orbits; models rotational, linear, square)")

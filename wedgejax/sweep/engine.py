@@ -20,6 +20,15 @@ nothing recompiles) and evaluates ``jax.vmap(point)`` on them:
 
 The dispatch-ahead loop and the padding are :mod:`wedgejax.batch`'s; this module adds devices,
 processes and the store.
+
+:func:`map_blocks` is the block mode for kernels that take a ``theta`` row and an ``A`` row (the
+interface of :func:`wedgejax.kernels.atlas_kernel`, whose per-``theta`` work is done once per row):
+the grid ``theta x e x A`` is cut into blocks of a fixed number of ``theta`` rows times the whole
+``A`` axis (or fixed pieces of it, where one ``A`` axis exceeds the chunk), one ``e`` value each;
+the last ``theta`` block and the last ``A`` piece are padded, so one compilation serves every
+block. Blocks are chunks of the store (resumable) and are dealt out to the local devices, each
+device running the same one-device program on whole blocks (bit-identical to one device), and
+under ``jax.distributed`` to the processes (block ``c`` to process ``c % P``).
 """
 
 from __future__ import annotations
@@ -45,9 +54,7 @@ from .store import ChunkStore, SweepError
 # device count, and atlases are bit-identical (measured: blocks of 8 points differ, 16 and up agree).
 ALIGN = 64
 
-__all__ = ["ALIGN", "map_grid"]
-
-
+__all__ = ["ALIGN", "BlockGrid", "map_blocks", "map_grid"]
 
 
 class _Executable(NamedTuple):
@@ -318,3 +325,257 @@ def map_grid(point: Callable, axes, constants=(), *, chunk_size: int = 100_000, 
     return results, run
 
 
+
+
+# ----------------------------------------------------------------------------------------
+# Block mode: a kernel of (theta row, e, A row) on blocks of theta rows x the A axis.
+# ----------------------------------------------------------------------------------------
+
+
+class BlockGrid:
+    """The grid ``theta x e x A`` cut into blocks of ``rows`` theta values x ``cols`` A values, one e each.
+
+    ``rows * cols`` is at most the chunk size (at least one row): ``cols`` is the whole ``A`` axis when
+    it fits in a chunk, else the axis is cut into equal pieces of at most a chunk. Blocks are numbered
+    with the ``theta`` block slowest, then ``e``, then the ``A`` piece, so the blocks of one ``theta``
+    block are one contiguous slab of the C-ordered ``(N_theta, N_e, N_A)`` result.
+    """
+
+    def __init__(self, theta, e, amplitude, chunk: int):
+        self.theta, self.e, self.amplitude = (np.asarray(a, np.float64).reshape(-1) for a in (theta, e, amplitude))
+        self.shape = (self.theta.size, self.e.size, self.amplitude.size)
+        self.total = int(np.prod(self.shape, dtype=np.int64))
+        chunk = int(chunk)
+        n_a = self.amplitude.size
+        self.pieces = -(-n_a // chunk)  # A pieces per row
+        self.cols = -(-n_a // self.pieces)
+        self.rows = min(max(1, chunk // self.cols), self.theta.size)
+        self.theta_blocks = -(-self.theta.size // self.rows)
+        self.n_chunks = self.theta_blocks * self.e.size * self.pieces
+
+    def index(self, c: int) -> tuple[int, int, int]:
+        """Return ``(theta block, e index, A piece)`` of block ``c``."""
+        tb, rest = divmod(int(c), self.e.size * self.pieces)
+        j, p = divmod(rest, self.pieces)
+        return tb, j, p
+
+    def slices(self, c: int) -> tuple[slice, int, slice]:
+        tb, j, p = self.index(c)
+        t0, a0 = tb * self.rows, p * self.cols
+        return (slice(t0, min(t0 + self.rows, self.shape[0])), j,
+                slice(a0, min(a0 + self.cols, self.shape[2])))
+
+    def points(self, c: int) -> int:
+        ts, _, as_ = self.slices(c)
+        return (ts.stop - ts.start) * (as_.stop - as_.start)
+
+    def arguments(self, c: int) -> tuple[np.ndarray, float, np.ndarray]:
+        """Return the padded ``theta`` rows, the ``e`` value and the padded ``A`` piece of block ``c``."""
+        ts, j, as_ = self.slices(c)
+        theta = self.theta[batch.padded_index(ts.start, ts.stop, self.rows)]
+        amplitude = self.amplitude[batch.padded_index(as_.start, as_.stop, self.cols)]
+        return theta, self.e[j], amplitude
+
+    def block_shape(self, c: int) -> tuple[int, int, int]:
+        """Return the shape ``(rows, 1, cols)`` of block ``c`` in the result (unpadded)."""
+        ts, _, as_ = self.slices(c)
+        return ts.stop - ts.start, 1, as_.stop - as_.start
+
+
+class _BlockProgram(NamedTuple):
+    programs: tuple  # one compiled kernel per device
+    compile_seconds: float
+    working_bytes: int
+
+
+@functools.lru_cache(maxsize=32)
+def _block_program(kernel: Callable, rows: int, cols: int, n_constants: int, devices: tuple, dtype) -> _BlockProgram:
+    """Compile ``kernel(theta[rows], e, amplitude[cols], *constants)`` for each device (cached)."""
+    t0 = time.perf_counter()
+    lower = getattr(kernel, "lower", None)
+
+    def compile_for(device):
+        where = jax.sharding.SingleDeviceSharding(device)
+        args = [jax.ShapeDtypeStruct((rows,), dtype, sharding=where), jax.ShapeDtypeStruct((), dtype, sharding=where),
+                jax.ShapeDtypeStruct((cols,), dtype, sharding=where)]
+        args += [jax.ShapeDtypeStruct((), dtype, sharding=where)] * n_constants
+        return lower(*args).compile()
+
+    if lower is None:  # not a jax.jit function: called as it is (compiled on its first call)
+        return _BlockProgram(tuple(kernel for _ in devices), 0.0, 0)
+    if len(devices) == 1:
+        programs = [compile_for(devices[0])]
+    else:  # XLA compiles outside the GIL: one thread per device
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(min(len(devices), os.cpu_count() or 1)) as pool:
+            programs = list(pool.map(compile_for, devices))
+    return _BlockProgram(tuple(programs), time.perf_counter() - t0, _memory(programs[0]))
+
+
+def _gather_blocks(results: dict, grid: BlockGrid, mine: list[int], index: int, count: int) -> None:
+    """Fill the other processes' blocks of ``results`` (in place) from an all-gather of everyone's share."""
+    from jax.experimental import multihost_utils
+
+    per = -(-grid.n_chunks // count)
+    packed = {}
+    for k, arr in results.items():
+        buf = np.zeros((per, grid.rows, 1, grid.cols), arr.dtype)
+        for i, c in enumerate(mine):
+            ts, j, as_ = grid.slices(c)
+            buf[i, : ts.stop - ts.start, :, : as_.stop - as_.start] = arr[ts, j:j + 1, as_]
+        packed[k] = buf.view(np.uint8) if buf.dtype == np.bool_ else buf
+    gathered = multihost_utils.process_allgather(packed)
+    for k, arr in results.items():
+        g = np.asarray(gathered[k])
+        if arr.dtype == np.bool_:
+            g = g.view(np.bool_)
+        for c in range(grid.n_chunks):
+            p, i = c % count, c // count
+            if p == index:
+                continue
+            ts, j, as_ = grid.slices(c)
+            arr[ts, j:j + 1, as_] = g[p, i, : ts.stop - ts.start, :, : as_.stop - as_.start]
+
+
+def map_blocks(kernel: Callable, theta, e, amplitude, constants=(), *, chunk_size: int = 100_000, devices=None,
+               progress=None, store: ChunkStore | None = None, memory_check: bool = True, label: str = "sweep",
+               fields: dict | None = None, on_block: Callable | None = None):
+    """Return ``kernel`` evaluated on the grid ``theta x e x amplitude`` in blocks; ``(results, run)``.
+
+    ``kernel(theta_row, e, amplitude_row, *constants)`` takes a 1-D ``theta`` row, a scalar ``e`` and
+    a 1-D ``A`` row and returns a dict of ``(len(theta_row), len(amplitude_row))`` arrays (the
+    interface of :func:`wedgejax.kernels.atlas_kernel`); it must be one object from call to call (a
+    jitted function is compiled once per device, ahead of time). ``fields``: name -> numpy dtype of
+    the outputs to keep (default: every output, in its own dtype; a float output may be kept in a
+    smaller float, e.g. float32). Returns ``results``, name -> ``(N_theta, N_e, N_A)`` array, and
+    ``run`` as :func:`map_grid`'s (``chunks`` are blocks; ``block`` gives their shape), with
+    ``<name>_count`` for every boolean output not kept (e.g. ``recomputed_count``). ``on_block(c)``
+    is called once block ``c`` is in ``results`` (loaded or computed; the arrays may be read then).
+    Blocks are dealt out to ``devices`` (default all local devices) and, under ``jax.distributed``,
+    to the processes; ``store`` keeps completed blocks for resuming.
+    """
+    dtype = jnp.result_type(float)
+    devices = tuple(jax.local_devices() if devices is None else devices)
+    total = int(np.size(theta) * np.size(e) * np.size(amplitude))
+    grid = BlockGrid(theta, e, amplitude, _effective_chunk(chunk_size, total))
+    n_constants = len(constants)
+    shapes = jax.eval_shape(kernel, jax.ShapeDtypeStruct((grid.rows,), dtype), jax.ShapeDtypeStruct((), dtype),
+                            jax.ShapeDtypeStruct((grid.cols,), dtype),
+                            *[jax.ShapeDtypeStruct((), dtype)] * n_constants)
+    out_dtypes = {k: np.dtype(v.dtype) for k, v in shapes.items()}
+    keep = dict(out_dtypes) if fields is None else {k: np.dtype(d) for k, d in fields.items()}
+    missing = set(keep) - set(out_dtypes)
+    if missing:
+        raise SweepError(f"the kernel returns no {', '.join(sorted(missing))}")
+    counted = [k for k, d in out_dtypes.items() if k not in keep and d == np.bool_]
+    per_point = sum(d.itemsize for d in keep.values())
+    if memory_check:
+        _store.check_memory(grid.total, per_point)
+    misses = _block_program.cache_info().misses
+    prog = _block_program(kernel, grid.rows, grid.cols, n_constants, devices, dtype)
+    compile_seconds = prog.compile_seconds if _block_program.cache_info().misses > misses else 0.0
+    working = prog.working_bytes * (len(devices) if devices[0].platform == "cpu" else 1)
+    if memory_check:
+        _store.check_memory(grid.total, per_point, working=working, chunk=grid.rows * grid.cols)
+    results = {k: np.empty(grid.shape, d) for k, d in keep.items()}
+    counts = dict.fromkeys(counted, 0)
+    index, count = _process_split()
+    mine = [c for c in range(grid.n_chunks) if c % count == index]
+    t0 = time.perf_counter()
+    bar = Progress(sum(grid.points(c) for c in mine), progress if index == 0 else False, label=label)
+    done = loaded = computed = computed_points = 0
+
+    def put(c, data):
+        ts, j, as_ = grid.slices(c)
+        for k, arr in results.items():
+            arr[ts, j:j + 1, as_] = data[k]
+        if on_block is not None:
+            on_block(c)
+
+    todo = []
+    for c in mine:
+        data = None
+        if store is not None:
+            shape = grid.block_shape(c)
+            data = store.load(c, {k: (shape, d) for k, d in keep.items()})
+        if data is None:
+            todo.append(c)
+        else:
+            put(c, data)
+            loaded += 1
+            done += grid.points(c)
+    if done:
+        bar.resume(done)
+    unsaved = []
+
+    def save_unsaved():
+        for u in unsaved:
+            ts, j, as_ = grid.slices(u)
+            store.save(u, {k: arr[ts, j:j + 1, as_] for k, arr in results.items()})  # views: results keeps them
+        unsaved.clear()
+
+    placed = [[jax.device_put(np.asarray(x, dtype), d) for x in constants] for d in devices]
+    width = len(devices)
+    groups = [todo[i:i + width] for i in range(0, len(todo), width)]
+
+    def launch(group):
+        handles = []
+        for c, device, program, consts in zip(group, devices, prog.programs, placed):
+            th, ev, am = grid.arguments(c)
+            handles.append((c, program(jax.device_put(th.astype(dtype), device),
+                                       jax.device_put(np.asarray(ev, dtype), device),
+                                       jax.device_put(am.astype(dtype), device), *consts)))
+        return handles
+
+    def fetch(handles):
+        fetched = []
+        for c, h in handles:
+            r, _, q = grid.block_shape(c)
+            fetched.append((c, {k: np.asarray(v)[:r, :q] for k, v in h.items()}))
+        return fetched
+
+    try:
+        # Group g + 1 is dispatched before group g is fetched: the devices compute while the host copies.
+        for _, fetched in batch.pipeline(launch, fetch, groups):
+            for c, out in fetched:
+                put(c, {k: out[k][:, None, :] for k in keep})
+                for k in counted:
+                    counts[k] += int(np.count_nonzero(out[k]))
+                if store is not None:
+                    unsaved.append(c)
+                    if time.perf_counter() - t0 >= store.delay:
+                        save_unsaved()
+                computed += 1
+                computed_points += grid.points(c)
+                done += grid.points(c)
+            bar.update(done)
+    except BaseException:
+        if store is not None:
+            save_unsaved()  # interrupted: everything computed goes to disk, for the resume
+        raise
+    finally:
+        bar.close()
+        if store is not None:
+            store.flush()
+    seconds = time.perf_counter() - t0
+    if count > 1:
+        _gather_blocks(results, grid, mine, index, count)
+    run = {
+        "points": grid.total,
+        "chunk_size": grid.rows * grid.cols,
+        "chunks": grid.n_chunks,
+        "chunks_computed": computed,
+        "chunks_loaded": loaded,
+        "seconds": seconds,
+        "compile_seconds": compile_seconds,
+        "points_per_second": computed_points / seconds if computed_points and seconds > 0 else float("nan"),
+        "devices": [str(d) for d in devices],
+        "process_index": index,
+        "process_count": count,
+        "mode": "blocks",
+        "block": [grid.rows, grid.cols],
+    }
+    for k, v in counts.items():
+        run[f"{k}_count"] = v
+    return results, run

@@ -37,7 +37,7 @@ from ..family import analyse
 from ..multipliers import LABELS
 from ..params import STANDARD_GRAVITY
 from ..reasons import Reason
-from .engine import _effective_chunk, map_grid
+from .engine import _effective_chunk, map_blocks, map_grid
 from .store import (
     AXES,
     CHECKPOINT_SECONDS,
@@ -60,6 +60,11 @@ STATE_AUTO_LIMIT = 10_000_000
 # Use wedgejax.kernels.point_function where it covers the orbit and neither the state nor the
 # multipliers are kept (False: always the plain analyse path).
 FUSED_KERNEL = True
+# Block mode: where wedgejax.kernels.atlas_kernel covers the orbit and neither the state, the
+# multipliers nor the coexistence counts are kept, sweep theta rows x the A axis with it
+# (wedgejax.sweep.map_blocks: per-theta work once per row) instead of point by point.
+BLOCK_MODE = True
+PRECISIONS = ("float64", "mixed")
 
 __all__ = ["STATE_AUTO_LIMIT", "amplitude_unit", "model_names", "summary", "sweep", "sweep_key"]
 
@@ -121,6 +126,19 @@ def _check(model, n, m, theta, e, amplitude, omega, g):
 # ----------------------------------------------------------------------------------------
 # Sweeps of the orbit families.
 # ----------------------------------------------------------------------------------------
+
+
+def _block_kernel(model: str, n: int, m: int, radius: bool, precision: str) -> Callable | None:
+    """Return :func:`wedgejax.kernels.atlas_kernel` for the orbit where it covers it (and block mode is on), else None.
+
+    The one adapter to that module's block interface ``kernel(theta_row, e, amplitude_row, omega, g)
+    -> dict of (N_theta, N_A) arrays``: any orbit it returns a kernel for is swept in blocks.
+    """
+    if not (FUSED_KERNEL and BLOCK_MODE):
+        return None
+    from .. import kernels
+
+    return kernels.atlas_kernel(model, n, m, radius=bool(radius), precision=precision)
 
 
 def _fused_kernel(model: str, n: int, m: int, radius: bool = True) -> Callable | None:
@@ -187,15 +205,27 @@ def _coexistence_point(base: Callable, model: str, n: int, m: int) -> Callable:
 
 
 def sweep_key(model, n, m, theta, e, amplitude, omega, g, chunk_size, with_state, with_multipliers,
-              coexistence: bool = False, radius: bool = True) -> str:
-    """Return the hash naming a sweep: every argument that changes a stored number."""
+              coexistence: bool = False, radius: bool = True, precision: str = "float64",
+              blocks: bool | None = None) -> str:
+    """Return the hash naming a sweep: every argument that changes a stored number.
+
+    ``blocks``: whether the sweep runs in block mode (None: as :func:`sweep` decides, with one
+    device group); block chunks are another program and another chunk layout than the per-point
+    ones, so they get another key.
+    """
     from .. import __version__
 
     h = hashlib.sha256()
     desc = {"format": FORMAT, "format_version": FORMAT_VERSION, "model": model, "n": int(n), "m": int(m),
             "omega": float(omega).hex(), "g": float(g).hex(), "chunk_size": int(chunk_size), "state": bool(with_state),
             "multipliers": bool(with_multipliers), "version": __version__, "precision": str(jnp.result_type(float))}
-    if not (with_state or with_multipliers) and _fused_kernel(model, n, m) is not None:
+    if blocks is None:
+        blocks = _uses_blocks(model, n, m, with_state, with_multipliers, coexistence, radius, precision)
+    if blocks:
+        desc["kernel"] = "atlas-blocks"  # theta rows x A blocks of kernels.atlas_kernel: its own chunks
+        if precision != "float64":
+            desc["precision"] = precision
+    elif not (with_state or with_multipliers) and _fused_kernel(model, n, m) is not None:
         desc["kernel"] = "fused"  # another program: its chunks are not mixed with analyse's
     if coexistence:  # only when set: the keys of sweeps without it are unchanged
         desc["coexistence"] = True
@@ -209,10 +239,18 @@ def sweep_key(model, n, m, theta, e, amplitude, omega, g, chunk_size, with_state
     return h.hexdigest()
 
 
+def _uses_blocks(model, n, m, with_state, with_multipliers, coexistence, radius, precision,
+                 parallel: str = "devices") -> bool:
+    """Return True where the sweep runs in block mode (see :data:`BLOCK_MODE`)."""
+    if with_state or with_multipliers or coexistence or parallel != "devices":
+        return False
+    return _block_kernel(model, n, m, radius, precision) is not None
+
+
 def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0 * np.pi, g: float = STANDARD_GRAVITY,
           chunk_size: int = 100_000, multipliers: bool = False, state: bool | None = None, progress=None,
           out: str | os.PathLike | None = None, devices=None, parallel: str = "devices", resume: bool = True,
-          coexistence: bool = False, radius: bool = True) -> Atlas:
+          coexistence: bool = False, radius: bool = True, precision: str = "float64") -> Atlas:
     """Return the :class:`Atlas` of the (n, m) orbits of ``model`` on the grid ``theta x e x amplitude``.
 
     ``theta`` [rad], ``e`` and ``amplitude`` [rad for rotational/exact, m for linear/square] are each
@@ -239,6 +277,17 @@ def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0
 
     ``radius=False``: skip the spectral radius (NaN in the atlas; the classes are the same), many
     times faster where :mod:`wedgejax.kernels` covers the orbit.
+
+    Block mode: where :func:`wedgejax.kernels.atlas_kernel` covers the orbit and neither the state,
+    the multipliers nor the coexistence counts are kept (and ``parallel="devices"``), the grid is
+    swept as blocks of ``theta`` rows x the ``A`` axis (:func:`~wedgejax.sweep.engine.map_blocks`),
+    the per-``theta`` work done once per row; the same classes, reasons and existence as the
+    per-point path, the radius to rounding. ``precision``: ``"float64"``, or ``"mixed"`` (block mode
+    only: the kernel in float32, every point near a decision recomputed in float64, so the verdict
+    is float64's; the spectral radius is kept in float32, ``metadata["dtypes"]``). With
+    ``"mixed"`` and ``state=None`` the state is not kept; asking for it, the multipliers or the
+    coexistence counts with ``"mixed"`` raises :class:`SweepError`. Without the radius the atlas's
+    ``spectral_radius`` is a read-only NaN view (no memory) and the file stores it deflated.
     ``coexistence``: also count, per point, every orbit of the family and the stable ones
     (``atlas.orbits``, ``atlas.stable_orbits``, int8; :func:`wedgejax.coexistence.count_stable`:
     every root of ``A(rho)``, both phase signs of period-one orbits); models rotational, linear,
@@ -248,6 +297,8 @@ def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0
     unwritable or foreign ``out``.
     """
     n, m, theta, e, amplitude, omega, g = _check(model, n, m, theta, e, amplitude, omega, g)
+    if precision not in PRECISIONS:
+        raise SweepError(f"precision = {precision!r}: choose one of {', '.join(PRECISIONS)}")
     coexistence = bool(coexistence)
     if coexistence:
         from ..coexistence import MODELS as COEXISTENCE_MODELS
@@ -256,17 +307,30 @@ def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0
             raise SweepError(f"coexistence counts the orbits of the models {', '.join(COEXISTENCE_MODELS)}; "
                              f"not {model!r}")
     total = theta.size * e.size * amplitude.size
-    with_state = (total <= STATE_AUTO_LIMIT) if state is None else bool(state)
+    if state is None:
+        with_state = total <= STATE_AUTO_LIMIT and precision == "float64"
+    else:
+        with_state = bool(state)
     with_multipliers = bool(multipliers)
     chunk = _effective_chunk(chunk_size, total)  # chunk boundaries are part of the key
     radius = bool(radius)
+    blocks = _uses_blocks(model, n, m, with_state, with_multipliers, coexistence, radius, precision, parallel)
+    if precision != "float64" and not blocks:
+        raise SweepError(f"precision {precision!r} needs the block kernel (wedgejax.kernels.atlas_kernel): an orbit "
+                         "it covers, without the state, the multipliers or the coexistence counts, parallel='devices'")
     key = sweep_key(model, n, m, theta, e, amplitude, omega, g, chunk, with_state, with_multipliers, coexistence,
-                    radius)
+                    radius, precision, blocks)
     metadata = _metadata(model, n, m, theta, e, amplitude, omega, g, key, with_state, with_multipliers, chunk)
     if coexistence:
         metadata["coexistence"] = True
     if not radius:
         metadata["spectral_radius"] = "not computed (radius=False): NaN"
+    radius_dtype = np.dtype(np.float32 if precision == "mixed" else jnp.result_type(float))
+    if blocks:
+        metadata["kernel"] = "atlas-blocks"
+        metadata["precision"] = precision if precision != "float64" else metadata["precision"]
+        if radius:
+            metadata["dtypes"] = {"spectral_radius": str(radius_dtype)}
 
     store = None
     path = None
@@ -278,18 +342,29 @@ def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0
             run = dict(old.run, chunks_computed=0, chunks_loaded=old.run.get("chunks", 0), seconds=0.0,
                        compile_seconds=0.0, points_per_second=float("nan"), loaded_from=str(path))
             return old._replace(run=run)
-    _check_memory(total, with_state, with_multipliers, metadata["period"], coexistence)
+    _check_memory(total, with_state, with_multipliers, metadata["period"], coexistence,
+                  radius_bytes=(radius_dtype.itemsize if radius else 0) if blocks else 8)
     if path is not None:
         description = {k: v for k, v in metadata.items() if k != "units"}
         description.update(theta=theta.tolist(), e=e.tolist(), amplitude=amplitude.tolist())
         store = ChunkStore(Path(str(path) + ".partial") / key[:20], description, reuse=resume,
                            delay=CHECKPOINT_SECONDS)
 
-    point = _point_function(model, n, m, with_state, with_multipliers, coexistence, radius)
     label = f"{model} ({n}, {m})"
     try:
-        results, run = map_grid(point, (theta, e, amplitude), (omega, g), chunk_size=chunk, devices=devices,
-                                parallel=parallel, progress=progress, store=store, label=label)
+        if blocks:
+            fields = {"exists": np.bool_, "reason": np.int8, "stability": np.int8}
+            if radius:
+                fields["spectral_radius"] = radius_dtype
+            results, run = map_blocks(_block_kernel(model, n, m, radius, precision), theta, e, amplitude,
+                                      (omega, g), chunk_size=chunk, devices=devices, progress=progress, store=store,
+                                      label=label, fields=fields)
+            if not radius:  # nothing computed: a NaN view of the grid's shape, no memory
+                results["spectral_radius"] = np.broadcast_to(np.array(np.nan, radius_dtype), results["exists"].shape)
+        else:
+            point = _point_function(model, n, m, with_state, with_multipliers, coexistence, radius)
+            results, run = map_grid(point, (theta, e, amplitude), (omega, g), chunk_size=chunk, devices=devices,
+                                    parallel=parallel, progress=progress, store=store, label=label)
     except SweepError:
         if store is not None and not store.has_chunks():
             store.discard()  # refused before any work: leave nothing behind
@@ -341,9 +416,9 @@ def _metadata(model, n, m, theta, e, amplitude, omega, g, key, with_state, with_
 
 
 def _check_memory(total: int, with_state: bool, with_multipliers: bool, period: int,
-                  coexistence: bool = False) -> None:
+                  coexistence: bool = False, radius_bytes: int = 8) -> None:
     """Refuse, before any work, a grid whose results would not fit in memory (4-D state, d <= 4)."""
-    per_point = 11 + (8 * (4 + period) if with_state else 0) + (64 if with_multipliers else 0) + \
+    per_point = 3 + int(radius_bytes) + (8 * (4 + period) if with_state else 0) + (64 if with_multipliers else 0) + \
         (2 if coexistence else 0)
     check_memory(total, per_point, hint="" if not (with_state or with_multipliers) else
                  " (or without the fixed points / multipliers)")

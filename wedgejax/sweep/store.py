@@ -16,14 +16,22 @@ per-point ``exists``, ``stable`` (bool), ``stability``, ``reason`` (int8 codes, 
 ``multipliers`` where kept, ``orbits``, ``stable_orbits`` (int8 counts, coexistence sweeps only),
 and ``metadata``, ``run``: 0-d string arrays holding JSON
 (``json.loads(z["metadata"].item())``; files written before format 2 hold 1-element arrays, still read).
-The codes and flags are deflated (they compress a hundredfold); the floating-point arrays are
-stored as they are (deflate saves under half of them and costs more time than the sweep).
+The codes and flags are deflated (they compress a hundredfold; at level
+:data:`COMPRESS_LEVEL`, the fastest: a higher level saves a few kB and costs more time than the
+sweep); the floating-point arrays are stored as they are (deflate saves under half of them),
+except a constant one (the NaN radius of a sweep without it), which deflates to almost nothing.
+
+dtypes: ``exists``, ``stable`` bool; ``stability``, ``reason``, ``orbits``, ``stable_orbits``
+int8; ``spectral_radius`` float64, or float32 where ``metadata["dtypes"]["spectral_radius"]`` says
+so (block-mode sweeps with ``precision="mixed"``: the radius in the precision asked for).
+:func:`load_atlas` and :func:`load` return each array in its stored dtype.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import zlib
 import os
 import queue
 import shutil
@@ -50,6 +58,11 @@ WRITE_QUEUE = 4
 # A sweep that writes its whole atlas at the end keeps chunks on disk only once it has run this
 # long [s] (or when interrupted): a shorter one would lose less than this, and writes nothing twice.
 CHECKPOINT_SECONDS = 5.0
+# zlib level of the deflated codes and flags: 1 is several times faster than the default 6 and the
+# files are a few kB larger (they are a hundredfold smaller than stored either way).
+COMPRESS_LEVEL = 1
+# Bytes per piece when a constant array is deflated: each piece deflates to the same bytes.
+_CONSTANT_PIECE = 1 << 20
 
 __all__ = ["Atlas", "AtlasFile", "ChunkStore", "SweepError", "atomic_write", "available_memory", "check_memory",
            "check_output", "load", "load_atlas", "save_atlas", "sweep_metadata"]
@@ -344,17 +357,67 @@ def _amplitude_unit(meta: dict) -> str:
     return amplitude_unit(meta.get("model", "rotational"))
 
 
+def _constant(value: np.ndarray) -> bool:
+    """True for a broadcast of one value (every stride 0, e.g. ``np.broadcast_to(nan, shape)``)."""
+    return value.size > 1 and value.ndim > 0 and all(s == 0 for s in value.strides)
+
+
+class _RepeatedDeflate:
+    """A raw-deflate compressor that deflates a repeated piece once: after a full flush every copy of
+    the piece deflates to the same bytes, so those are cached (the stream is a valid deflate stream)."""
+
+    def __init__(self, level: int, piece):
+        self._co = zlib.compressobj(level, zlib.DEFLATED, -15)
+        self._piece, self._cached = piece, None
+
+    def compress(self, data):
+        if data is self._piece and self._cached is not None:
+            return self._cached
+        out = self._co.compress(data) + self._co.flush(zlib.Z_FULL_FLUSH)
+        if data is self._piece:
+            self._cached = out
+        return out
+
+    def flush(self):
+        return self._co.flush()
+
+
+def _write_constant(member, value: np.ndarray) -> None:
+    """Write the constant array ``value`` as ``.npy`` data to the zip member, piece by piece."""
+    count = value.size
+    per = min(max(1, _CONSTANT_PIECE // value.itemsize), count)
+    piece = np.full(per, value.reshape(-1)[0], value.dtype).tobytes()  # bytes: zipfile passes them on as they are
+    if getattr(member, "_compressor", None) is not None:  # zipfile's writer: deflate the piece once
+        member._compressor = _RepeatedDeflate(COMPRESS_LEVEL, piece)
+    header = np.lib.format.header_data_from_array_1_0(np.empty((0,), value.dtype))
+    header["shape"] = value.shape
+    np.lib.format.write_array_header_1_0(member, header)
+    for _ in range(count // per):
+        member.write(piece)
+    rest = count % per
+    if rest:
+        member.write(piece[: rest * value.itemsize])
+
+
 def _write_npz(f, arrays: dict, compress: bool) -> None:
     """Write ``arrays`` as an ``.npz`` to the open file ``f``: codes deflated, floats stored as they are."""
     with zipfile.ZipFile(f, "w", allowZip64=True) as zf:
         for name, value in arrays.items():
             value = np.asanyarray(value)
-            deflate = compress and value.dtype.kind in "biuU"
+            constant = compress and value.dtype.kind in "biufc" and _constant(value)
+            deflate = compress and (value.dtype.kind in "biuU" or constant)
             method = zipfile.ZIP_DEFLATED if deflate else zipfile.ZIP_STORED
             info = zipfile.ZipInfo(name + ".npy", date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = method
+            if deflate:
+                try:
+                    info.compress_level = COMPRESS_LEVEL  # the member's level, Python 3.13 on
+                except AttributeError:
+                    info._compresslevel = COMPRESS_LEVEL  # its name in Python 3.7-3.12
             with zf.open(info, "w", force_zip64=True) as member:
-                if value.dtype.kind in "biufc" and value.flags.c_contiguous:
+                if constant:
+                    _write_constant(member, value)
+                elif value.dtype.kind in "biufc" and value.flags.c_contiguous:
                     # The header, then the array's own buffer: no per-block copies (write_array's way).
                     np.lib.format.write_array_header_1_0(member, np.lib.format.header_data_from_array_1_0(value))
                     member.write(value.reshape(-1).view(np.uint8).data)
