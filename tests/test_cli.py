@@ -213,3 +213,39 @@ def test_a_file_in_the_way_of_the_partial_folder_is_one_line(tmp_path, capsys):
                          str(tmp_path / "a.npz"), "--quiet")
     assert code == 2 and err.count("\n") == 1 and "a.npz.partial" in err and "Traceback" not in err
     assert not (tmp_path / "a.npz").exists()
+
+
+def test_program_store_gives_the_kernels_answer_and_loads_it_without_tracing(tmp_path):
+    """A stored (exported) program returns what the jitted function does; a second store on the
+    same folder (a second process) runs it without calling the Python function again."""
+    import jax
+    import jax.numpy as jnp
+
+    from wedgejax.cli.cache import ProgramStore
+    from wedgejax.boundary import Point, path_frame, scan_points
+
+    traced = []
+
+    def kernel(k, x, y):
+        traced.append(k)  # Python runs only while tracing
+        return {"s": jnp.sin(k * x) + y, "n": jnp.sum(x > 0)}
+
+    x, y = np.linspace(-1.0, 1.0, 7), np.float64(0.25)
+    first = ProgramStore(tmp_path).call(kernel, (3,), (x, y))
+    assert len(traced) == 1 and len(list(tmp_path.glob("*.jaxexport"))) == 1
+    np.testing.assert_allclose(first["s"], np.sin(3 * x) + y, rtol=0, atol=1e-15)
+    assert int(first["n"]) == 3
+    second = ProgramStore(tmp_path).call(kernel, (3,), (x, y))
+    assert len(traced) == 1  # loaded, not traced
+    np.testing.assert_array_equal(second["s"], first["s"])
+    ProgramStore(tmp_path).call(kernel, (2,), (x, y))  # another static argument: another program
+    assert len(traced) == 2 and len(list(tmp_path.glob("*.jaxexport"))) == 2
+
+    # The boundary kernel through the store equals the jitted kernel, bit for bit.
+    fixed = Point(np.float64(0.0), np.float64(0.5), np.float64(0.1), np.float64(2.0), np.float64(9.81))
+    frame = path_frame("theta", fixed)
+    u = np.stack([np.linspace(0.2, 1.2, 9), np.zeros(9)], axis=-1)
+    direct = scan_points("rotational", 1, 1, frame, u)
+    stored = ProgramStore(tmp_path).call(scan_points, ("rotational", 1, 1), (frame, u))
+    for a, b in zip(jax.tree_util.tree_leaves(direct), jax.tree_util.tree_leaves(stored)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

@@ -188,6 +188,7 @@ class Frame(NamedTuple):
 
 
 def _unit(name: str) -> np.ndarray:
+    """Return the unit vector of parameter ``name`` in ``(theta, e, amplitude)``."""
     return np.eye(3)[PARAMETERS.index(name)]
 
 
@@ -195,7 +196,7 @@ def path_frame(param: str, fixed: Point) -> Frame:
     """Return the frame of the path ``param = u[0]`` through ``fixed`` (``u[1]`` unused)."""
     origin = np.array([float(fixed.theta), float(fixed.e), float(fixed.amplitude)]) * (1.0 - _unit(param))
     axes = np.stack([_unit(param), np.zeros(3)])
-    return Frame(jnp.asarray(origin), jnp.asarray(axes), as_array(fixed.omega), as_array(fixed.g))
+    return Frame(origin, axes, _host_float(fixed.omega), _host_float(fixed.g))
 
 
 def plane_frame(x: str, y: str, lo, span, fixed: Point) -> Frame:
@@ -203,7 +204,12 @@ def plane_frame(x: str, y: str, lo, span, fixed: Point) -> Frame:
     origin = np.array([float(fixed.theta), float(fixed.e), float(fixed.amplitude)])
     origin = origin * (1.0 - _unit(x) - _unit(y)) + lo[0] * _unit(x) + lo[1] * _unit(y)
     axes = np.stack([span[0] * _unit(x), span[1] * _unit(y)])
-    return Frame(jnp.asarray(origin), jnp.asarray(axes), as_array(fixed.omega), as_array(fixed.g))
+    return Frame(origin, axes, _host_float(fixed.omega), _host_float(fixed.g))
+
+
+def _host_float(x) -> np.ndarray:
+    """Return ``x`` as a float64 NumPy scalar array (frames stay on the host: no eager JAX operation)."""
+    return np.asarray(np.asarray(x), dtype=np.float64)
 
 
 def frame_margins(model: str, n: int, m: int, frame: Frame, u: Array):
@@ -294,7 +300,23 @@ def _chunked(kernel, chunk: int, model, n, m, frame, *arrays):
     from .batch import apply
 
     arrays = [np.asarray(a, dtype=float) for a in arrays]
-    return apply(lambda *xs: kernel(model, n, m, frame, *xs), arrays, chunk=chunk)
+    store = _program_store()
+    if store is None:
+        return apply(lambda *xs: kernel(model, n, m, frame, *xs), arrays, chunk=chunk)
+    return apply(lambda *xs: store.call(kernel, (model, n, m), (frame, *xs)), arrays, chunk=chunk)
+
+
+def _program_store():
+    """Return the command line's store of exported programs (:mod:`wedgejax.cli.cache`), if it is on.
+
+    Looked up, never imported: only a ``wedgejax`` process that enabled its compilation cache has
+    one; the library alone always calls its jitted kernels directly. Through the store a second
+    ``wedgejax boundary`` loads the kernels' traced programs instead of tracing them again.
+    """
+    import sys
+
+    cache = sys.modules.get("wedgejax.cli.cache")
+    return getattr(cache, "_ACTIVE", None)
 
 
 def evaluate(model: str, n: int, m: int, frame: Frame, u) -> tuple:
@@ -407,7 +429,17 @@ def _fixed_point(param, theta, e, amplitude, omega, g) -> Point:
     missing = [k for k, v in given.items() if k != param and v is None]
     if missing:
         raise ValueError(f"find_boundaries along {param} needs {', '.join(missing)}")
-    return make_point(*(0.0 if given[k] is None or k == param else given[k] for k in PARAMETERS), omega, g)
+    values = (0.0 if given[k] is None or k == param else given[k] for k in PARAMETERS)
+    return Point(*(_host_float(v) for v in (*values, omega, g)))  # NumPy: only read on the host
+
+
+def _critical_q(roots) -> np.ndarray:
+    """:func:`~wedgejax.polynomial.critical_pair`'s ``q`` in NumPy (on the host: no compilation per operation)."""
+    roots = np.asarray(roots)
+    i, j = np.triu_indices(roots.shape[-1], 1)
+    prod = roots[..., i] * roots[..., j]
+    best = np.argmin(np.abs(prod - 1.0), axis=-1)
+    return np.real(np.take_along_axis(roots[..., i] + roots[..., j], best[..., None], -1)[..., 0])
 
 
 class LineHits(NamedTuple):
@@ -499,7 +531,7 @@ def search_lines(model: str, n: int, m: int, frame: Frame, a, b, *, samples: int
         ok &= ex_root
         if np.any(ok & (bk == NEIMARK_SACKER)):
             _, _, _, at = evaluate(model, n, m, frame, u)
-            q = np.asarray(critical_pair(jnp.asarray(at))[0])
+            q = _critical_q(at)
             ok &= (bk != NEIMARK_SACKER) | (np.abs(q) < 2.0)
         hits_line.append(lines_b[ok])
         hits_point.append(u[ok])

@@ -66,6 +66,21 @@ def check_ranges(args, fixed: dict, ranges: dict) -> None:
                           args.g)
 
 
+_FLOOR_JIT = None
+
+
+def _minimum_amplitude(m, theta, e):
+    """Return (58)'s minimum amplitude [rad] of the period-one orbit, one jitted program."""
+    import jax
+
+    from ..orbits import rotational_minimum_amplitude
+
+    global _FLOOR_JIT
+    if _FLOOR_JIT is None:
+        _FLOOR_JIT = jax.jit(rotational_minimum_amplitude, static_argnums=0)
+    return _FLOOR_JIT(m, theta, e)
+
+
 def boundary_report(model: str, n: int, m: int, param: str, lo: float, hi: float, fixed: dict, omega: float,
                     g: float, samples: int = 512) -> dict:
     """Return the JSON of ``wedgejax boundary`` (command-line units: degrees, see the keys)."""
@@ -92,12 +107,10 @@ def boundary_report(model: str, n: int, m: int, param: str, lo: float, hi: float
         "evaluations": rep.evaluations,
     }
     if model == "rotational" and n == 2 * m - 1 and param == "amplitude":
-        import jax
+        from .cache import run_program
 
-        from ..orbits import rotational_minimum_amplitude
-
-        # One compiled call (cached across runs) instead of a compilation per operation.
-        floor = jax.jit(rotational_minimum_amplitude, static_argnums=0)(m, np.deg2rad(fixed["theta"]), fixed["e"])
+        # One compiled call (its program stored across runs) instead of a compilation per operation.
+        floor = run_program(_minimum_amplitude, (m,), (np.deg2rad(fixed["theta"]), np.float64(fixed["e"])))
         out["minimum_amplitude_deg"] = float(np.rad2deg(floor))
     return out
 

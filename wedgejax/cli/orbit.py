@@ -19,6 +19,19 @@ def _analyse(model: str, n: int, m: int, theta, e, amplitude, omega, g):
     return a, floor
 
 
+def _jitted_analyse(model, n, m, *args):
+    import jax
+
+    global _ANALYSE_JIT
+    if _ANALYSE_JIT is None:
+        _ANALYSE_JIT = jax.jit(_analyse, static_argnums=(0, 1, 2))
+    return _ANALYSE_JIT(model, n, m, *args)
+
+
+_ANALYSE_JIT = None
+_ANALYSE = _jitted_analyse
+
+
 def orbit_report(model: str, n: int, m: int, theta_deg: float, e: float, amplitude: float, omega: float,
                  g: float) -> dict:
     """Return the JSON-ready description of one orbit (the output of ``wedgejax orbit``).
@@ -36,8 +49,11 @@ def orbit_report(model: str, n: int, m: int, theta_deg: float, e: float, amplitu
     fam = family(model)
     if not fam.uses_theta:
         theta_deg = 45.0  # the cartoon of Fig. 5 is the square wedge
-    run = jax.jit(_analyse, static_argnums=(0, 1, 2))
-    a, floor = run(model, n, m, np.deg2rad(theta_deg), e, fam.to_internal(amplitude), omega, g)
+    from .cache import run_program
+
+    # One program: loaded from the program store where the cache is on (no tracing), else compiled here.
+    args = tuple(np.float64(v) for v in (np.deg2rad(theta_deg), e, fam.to_internal(amplitude), omega, g))
+    a, floor = run_program(_ANALYSE, (model, n, m), args)
     reason = Reason(int(a.reason))
     exists = bool(a.exists)
     report = {
