@@ -86,9 +86,15 @@ def _flight(vr, vn, r, a2, g):
     return vr_minus, vn_minus, r_next, time
 
 
-def _impact(vr_minus, vn_minus, r, phase, alpha, e, amplitude, omega, sin_phi):
-    """Return ``(V_r, V_n)`` after the rotated impact (63), ``mu`` of (64), as in ``impact.rotational_impact``."""
-    sin_phase, cos_phase = jnp.sin(phase), jnp.cos(phase)
+def _impact(vr_minus, vn_minus, r, dphase, alpha, e, amplitude, omega, sin_phi, sin_phase, cos_phase):
+    """Return ``(V_r, V_n)`` after the rotated impact (63), ``mu`` of (64), as in ``impact.rotational_impact``.
+
+    The phase of the impact enters as ``phase + dphase`` with ``sin_phase``, ``cos_phase`` its sine
+    and cosine and ``dphase = 0``: the first-order expansion below is exact at ``dphase = 0`` and
+    so are its first derivatives (all that the Jacobian's ``jvp`` columns read), and no sine or
+    cosine of the phase is evaluated per point (the kernel's costliest operations).
+    """
+    sin_phase, cos_phase = sin_phase + cos_phase * dphase, cos_phase - sin_phase * dphase
     mu = amplitude * (sin_phase - sin_phi)
     mu_dot = amplitude * omega * cos_phase
     c, s = jnp.cos(mu), jnp.sin(mu)
@@ -181,7 +187,8 @@ def _rows(n, m, theta, e, omega, g):
     advance = omega * time + pi  # the phase seen by the edge hit: phi + omega t + pi
     advance = advance - 2.0 * pi * jnp.round(advance / (2.0 * pi))
     return _stored({"alpha": alpha, "a2": a2, "vn0": vn0, "r0": r0, "dt": dt, "vr_m": vr_m, "vn_m": vn_m, "r_n": r_n,
-            "time": time, "advance": advance, "columns": columns,
+            "time": time, "advance": advance, "cos_advance": jnp.cos(advance), "sin_advance": jnp.sin(advance),
+            "columns": columns,
             # (53), (58) without the amplitude: arg = arg_row / A (float32 path only)
             "arg_row": alpha / ((1.0 + e) * r0 * omega) * (vn0 - e * vn0)})[0]
 
@@ -206,8 +213,10 @@ def _block(n, m, theta, e, amplitude, omega, g, *, radius, dtype, bounds=False):
     else:
         arg = cast(rows["arg_row"]) / amplitude
     ok = jnp.abs(arg) <= 1.0
-    phi = jnp.arccos(jnp.clip(arg, -1.0, 1.0))
-    mismatch = jnp.abs(wrap_angle(0.0 * phi - omega64 * dt - jnp.pi))  # (52), identically 0 for period one
+    # phi = arccos(arg) (53) is read only through its cosine and sine: no arccos per point.
+    cos_phi = jnp.clip(arg, -1.0, 1.0)
+    sin_phi = jnp.sqrt(jnp.maximum((1.0 - cos_phi) * (1.0 + cos_phi), 0.0))
+    mismatch = jnp.abs(wrap_angle(0.0 * arg - omega64 * dt - jnp.pi))  # (52), identically 0 for period one
     orbit_reason = first_reason(
         (~ok, Reason.BELOW_MINIMUM_AMPLITUDE),
         (dt <= 0.0, Reason.NONPOSITIVE_FLIGHT_TIME),
@@ -218,11 +227,14 @@ def _block(n, m, theta, e, amplitude, omega, g, *, radius, dtype, bounds=False):
 
     # --- the impact and its tangents: per point (chain rule of forward mode) -------------------
     alpha_p, vr_m, vn_m, r_n = (cast(rows[k]) for k in ("alpha", "vr_m", "vn_m", "r_n"))
-    sin_phi = jnp.sin(phi)
-    phase = phi + cast(rows["advance"])
+    # The impact's phase phi + advance, by the angle-sum formulas (the advance is per row).
+    cos_adv, sin_adv = cast(rows["cos_advance"]), cast(rows["sin_advance"])
+    sin_phase = sin_phi * cos_adv + cos_phi * sin_adv
+    cos_phase = cos_phi * cos_adv - sin_phi * sin_adv
+    phase = jnp.zeros_like(sin_phase)  # the offset from phi + advance: 0 at the orbit
 
     def impact(vr_minus, vn_minus, r, ph):
-        return _impact(vr_minus, vn_minus, r, ph, alpha_p, e, amplitude, omega, sin_phi)
+        return _impact(vr_minus, vn_minus, r, ph, alpha_p, e, amplitude, omega, sin_phi, sin_phase, cos_phase)
 
     vr_new, vn_new = impact(vr_m, vn_m, r_n, phase)
     shape = jnp.broadcast_shapes(jnp.shape(vr_new), jnp.shape(phase), jnp.shape(alpha))
