@@ -434,8 +434,22 @@ def exact_step_parts(state: State, params: ExactWedge, edge=0) -> ExactStep:
     Jitted here (``edge`` traced) so that eager callers -- ``jax.jacfwd`` of the map outside ``jit``,
     the command line -- compile the search once, not at every call; inside ``jit`` it inlines.
     """
+    return _finish(state, params, edge, _find(state, params, edge))
+
+
+def _find(state: State, params: ExactWedge, edge) -> _Search:
+    """Return the certified search (:func:`_search`) of the flight leaving ``state``: no derivatives flow through it."""
+    return _search(jax.tree_util.tree_map(jax.lax.stop_gradient, _flight_of(state, params, edge)))
+
+
+def _finish(state: State, params: ExactWedge, edge, found: _Search) -> ExactStep:
+    """Return the exact step given its search ``found`` (:func:`_find` of the same ``state, params, edge``).
+
+    The differentiable part of :func:`exact_step_parts`: the impact time is ``found.time`` with its
+    implicit derivative (:func:`_attach`), then the impact and the codes. Straight-line code (no
+    loops), so ``jax.jvp`` columns of it share their primal (the fused atlas kernel's Jacobian).
+    """
     f = _flight_of(state, params, edge)
-    found = _search(jax.tree_util.tree_map(jax.lax.stop_gradient, f))
     tau = _attach(found.time, f)
 
     x, y, vx, vy = _ball(tau, f)
