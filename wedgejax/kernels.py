@@ -34,8 +34,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .multipliers import PARABOLIC_TOLERANCE, Stability, polynomial_roots
+from .multipliers import PARABOLIC_TOLERANCE, Stability
 from .newton import wrap_angle
+from .polynomial import spectral_radius_quartic
 from .reasons import Reason, first_reason
 
 PRECISIONS = ("float64", "mixed")
@@ -286,9 +287,10 @@ def _block(n, m, theta, e, amplitude, omega, g, *, radius, dtype, bounds=False):
     cls = jnp.where(exists_jac, cls, Stability.NONE).astype(jnp.int8)
 
     if radius:
-        poly = jnp.stack(jnp.broadcast_arrays(jnp.ones_like(c1), c1, c2, c3, c4), axis=-1)
-        poly = jnp.where(exists_jac[..., None], poly, jnp.array([1.0, -2.0, 1.5, -0.5, 0.0625], dtype))
-        rho = jnp.max(jnp.abs(polynomial_roots(poly)), axis=-1)  # the plain path's roots
+        # The plain path's roots (Ferrari-Descartes), the largest modulus only; a harmless
+        # polynomial ((z - 1/2)^4) where the orbit or its Jacobian is missing.
+        safe = [jnp.where(exists_jac, x, jnp.asarray(v, dtype)) for x, v in zip(c, (-2.0, 1.5, -0.5, 0.0625))]
+        rho = spectral_radius_quartic(*safe)
         finite_out = jnp.isfinite(rho)
     else:
         finite_out = finite_poly

@@ -149,14 +149,19 @@ def _polish_cubic(u: Array, b: Array, c: Array, d: Array, steps: int = 2) -> Arr
     """Return ``u`` after Newton steps on ``u^3 + b u^2 + c u + d`` (restores full relative accuracy).
 
     The steps run in a loop, not unrolled, on purpose: a loop boundary makes ``u`` computed once
-    (see :func:`_computed_once`; the Cardano/Viete chain was copied into 15 consumers).
+    (see :func:`_computed_once`; the Cardano/Viete chain was copied into 15 consumers). A step is
+    taken only where it is small against the size of the roots: at a double root ``f'`` is
+    rounding noise, and a full step threw the root across the axis (a quartic with a double real
+    root got four complex roots, its spectral radius 60 % off).
     """
+    scale = jnp.abs(b) + jnp.sqrt(jnp.abs(c)) + jnp.cbrt(jnp.abs(d))  # bounds every root's modulus (Fujiwara)
 
     def step(_, u):
         f = ((u + b) * u + c) * u + d
         df = (3.0 * u + 2.0 * b) * u + c
-        u_new = u - f / jnp.where(df == 0, 1.0, df)
-        return jnp.where((df != 0) & jnp.isfinite(u_new), u_new, u)
+        du = f / jnp.where(df == 0, 1.0, df)
+        ok = (df != 0) & jnp.isfinite(du) & (jnp.abs(du) <= 1e-6 * (scale + jnp.abs(u)))
+        return jnp.where(ok, u - du, u)
 
     return jax.lax.fori_loop(0, steps, step, u)
 
@@ -304,6 +309,84 @@ def polynomial_roots(poly: Array, iterations: int = 80) -> Array:
         return jnp.where(jnp.isfinite(w), z - w, z)
 
     return jax.lax.fori_loop(0, iterations, body, z)
+
+
+@jax.custom_jvp
+def spectral_radius_quartic(c1: Array, c2: Array, c3: Array, c4: Array) -> Array:
+    """Return the largest root modulus of ``z^4 + c1 z^3 + c2 z^2 + c3 z + c4`` (real coefficients, any shape).
+
+    :func:`polynomial_roots`' Ferrari-Descartes factorisation written over the four coefficient
+    arrays (no stacked ``(..., 5)`` polynomial, no complex dtype): the four candidate roots, the
+    one of largest modulus, one guarded Newton step on that root only, its modulus. The same
+    roots as :func:`polynomial_roots` (and ``numpy.roots``) to rounding, except at multiple roots,
+    where every method is only ``sqrt(eps)`` accurate; it skips the sorting, the stacking and
+    the polishing of the three roots whose modulus is not asked for (about a third of the work).
+    Derivatives: the implicit-function rule at the root (the closed form's branches would give NaN).
+    """
+    re, im = _dominant_quartic_root(c1, c2, c3, c4)
+    return jnp.sqrt(re * re + im * im)
+
+
+@spectral_radius_quartic.defjvp
+def _spectral_radius_quartic_jvp(primals, tangents):
+    """``d|z| = Re(conj(z) dz) / |z|`` with ``dz = -(sum_k dc_k z^(4-k)) / p'(z)`` at the dominant root ``z``."""
+    c1, c2, c3, c4 = primals
+    re, im = _dominant_quartic_root(c1, c2, c3, c4)
+    rho = jnp.sqrt(re * re + im * im)
+    # p'(z) = 4 z^3 + 3 c1 z^2 + 2 c2 z + c3 and s = dc1 z^3 + dc2 z^2 + dc3 z + dc4, by Horner over (re, im).
+    dpr, dpi = 4.0 * jnp.ones_like(re), jnp.zeros_like(re)
+    sr, si = tangents[0] * jnp.ones_like(re), jnp.zeros_like(re)
+    for k, (c, dc) in enumerate(zip(primals[:3], tangents[1:])):
+        w = 3.0 - k  # the coefficient of z^(2-k) in p'(z)
+        dpr, dpi = dpr * re - dpi * im + w * c, dpr * im + dpi * re
+        sr, si = sr * re - si * im + dc, sr * im + si * re
+    dzr, dzi = _complex_divide(-sr, -si, dpr, dpi)
+    return rho, (re * dzr + im * dzi) / rho
+
+
+def _dominant_quartic_root(c1, c2, c3, c4):
+    """Return ``(re, im)`` of the root of largest modulus of the real quartic (see :func:`spectral_radius_quartic`)."""
+    a4 = c1 / 4.0
+    # z = y - c1/4: y^4 + p y^2 + q y + r.
+    p = c2 - 6.0 * a4 * a4
+    q = c3 - 2.0 * c2 * a4 + 8.0 * a4**3
+    r = c4 - c3 * a4 + c2 * a4 * a4 - 3.0 * a4**4
+    u = _cubic_dominant_real_root(2.0 * p, p * p - 4.0 * r, -q * q)  # the resolvent, as _quartic_roots
+    # u >= 0: (y^2 + s y + t)(y^2 - s y + v), two real quadratic factors.
+    s = jnp.sqrt(jnp.maximum(u, 0.0))
+    flat = s == 0
+    q_s = q / jnp.where(flat, 1.0, s)
+    half = jnp.sqrt(jnp.maximum(p * p - 4.0 * r, 0.0))
+    t = jnp.where(flat, (p - half) / 2.0, (p + u - q_s) / 2.0)
+    v = jnp.where(flat, (p + half) / 2.0, (p + u + q_s) / 2.0)
+    real_candidates = (*_real_quadratic(s, t), *_real_quadratic(-s, v))
+    # u < 0: one complex factor and its conjugate (see _quartic_roots); conjugates share a modulus.
+    sigma = jnp.sqrt(jnp.maximum(-u, 0.0))
+    alpha = (p + u) / 2.0
+    beta = q / (2.0 * jnp.where(sigma == 0, 1.0, sigma))
+    wr, wi = _complex_sqrt(-sigma * sigma - 4.0 * alpha, -4.0 * beta)
+    sign = jnp.where(wi >= 0, 1.0, -1.0)
+    c1r, c1i = -sign * wr / 2.0, -(sigma + sign * wi) / 2.0
+    c2r, c2i = _complex_divide(alpha, beta, c1r, c1i)
+    neg = u < 0
+    pairs = [(jnp.where(neg, cr, real_candidates[2 * k]) - a4, jnp.where(neg, ci, real_candidates[2 * k + 1]))
+             for k, (cr, ci) in enumerate(((c1r, c1i), (c2r, c2i), (c1r, c1i), (c2r, c2i)))]
+    re, im = pairs[0]
+    best = re * re + im * im
+    for pr, pi in pairs[1:]:
+        mod = pr * pr + pi * pi
+        take = mod > best
+        re, im, best = jnp.where(take, pr, re), jnp.where(take, pi, im), jnp.where(take, mod, best)
+    # One Newton step on the chosen root, taken only where it is small (as _newton_polish).
+    coeffs = (c1, c2, c3, c4)
+    vr, vi = jnp.ones_like(re), jnp.zeros_like(re)
+    dr, di = jnp.zeros_like(re), jnp.zeros_like(re)
+    for c in coeffs:
+        dr, di = dr * re - di * im + vr, dr * im + di * re + vi
+        vr, vi = vr * re - vi * im + c, vr * im + vi * re
+    wr, wi = _complex_divide(vr, vi, dr, di)
+    ok = ((dr != 0) | (di != 0)) & (wr * wr + wi * wi <= 1e-12 * (1.0 + best))
+    return jnp.where(ok, re - wr, re), jnp.where(ok, im - wi, im)
 
 
 def _reciprocal_marginal(poly: Array) -> Array:
