@@ -486,12 +486,16 @@ def map_blocks(kernel: Callable, theta, e, amplitude, constants=(), *, chunk_siz
     bar = Progress(sum(grid.points(c) for c in mine), progress if index == 0 else False, label=label)
     done = loaded = computed = computed_points = 0
 
+    host = [0.0]  # seconds spent copying blocks into the results (the host's share of the work)
+
     def put(c, data):
+        t = time.perf_counter()
         ts, j, as_ = grid.slices(c)
         for k, arr in results.items():
             arr[ts, j:j + 1, as_] = data[k]
         if on_block is not None:
             on_block(c)
+        host[0] += time.perf_counter() - t
 
     todo = []
     for c in mine:
@@ -575,6 +579,7 @@ def map_blocks(kernel: Callable, theta, e, amplitude, constants=(), *, chunk_siz
         "process_count": count,
         "mode": "blocks",
         "block": [grid.rows, grid.cols],
+        "copy_seconds": host[0],
     }
     for k, v in counts.items():
         run[f"{k}_count"] = v

@@ -25,6 +25,7 @@ import hashlib
 import json
 import math
 import os
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -374,7 +375,9 @@ def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0
                   results.get("multipliers"), metadata, run, results.get("orbits"), results.get("stable_orbits"))
     if path is not None:
         if jax.process_index() == 0:
+            t0 = time.perf_counter()
             save_atlas(path, atlas)
+            run["save_seconds"] = time.perf_counter() - t0  # in the returned atlas's run, not the file's
             store.discard()
     return atlas
 
