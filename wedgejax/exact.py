@@ -193,6 +193,31 @@ def _dh_same(tau, f: _Flight):
     return -vx * jnp.cos(b) + vy * jnp.sin(b) + b_dot * (x * jnp.sin(b) + y * jnp.cos(b))
 
 
+def _h_dh_other(tau, f: _Flight, sin_phi_other=None):
+    """Return ``(_h_other, _dh_other)`` at ``tau`` with their sines and cosines computed once (the same values).
+
+    ``sin_phi_other``: ``sin(f.phi_other)`` where the caller has it (a march: once, not per step).
+    """
+    s_o = jnp.sin(f.phi_other) if sin_phi_other is None else sin_phi_other
+    x, y, vx, vy = _ball(tau, f)
+    ph = f.phase + f.omega * tau
+    b = f.theta + f.amplitude * (jnp.sin(ph) + s_o)
+    cb, sb = jnp.cos(b), jnp.sin(b)
+    b_dot = f.amplitude * f.omega * jnp.cos(ph)
+    return x * cb + y * sb, vx * cb + vy * sb + b_dot * (-x * sb + y * cb)
+
+
+def _h_dh_same(tau, f: _Flight, sin_phi_same=None):
+    """Return ``(_h_same, _dh_same)`` at ``tau``, sharing their sines and cosines (see :func:`_h_dh_other`)."""
+    s_s = jnp.sin(f.phi_same) if sin_phi_same is None else sin_phi_same
+    x, y, vx, vy = _ball(tau, f)
+    ph = f.phase + f.omega * tau
+    b = f.theta - f.amplitude * (jnp.sin(ph) - s_s)
+    cb, sb = jnp.cos(b), jnp.sin(b)
+    b_dot = -f.amplitude * f.omega * jnp.cos(ph)
+    return -x * cb + y * sb, -vx * cb + vy * sb + b_dot * (x * sb + y * cb)
+
+
 def _line_crossing(f: _Flight, beta):
     """Return the first time > 0 at which the parabola crosses the fixed left line at angle ``beta``.
 
@@ -292,7 +317,7 @@ class _Search(NamedTuple):
     steps: Array  # marching steps taken (both edges), for the benchmarks
 
 
-def _march(h, dh, f: _Flight, t_start, t_end, max_steps: int):
+def _march(h, dh, f: _Flight, t_start, t_end, max_steps: int, h_dh=None):
     """March from ``t_start`` (where ``h >= 0``) towards the first root of ``h`` with steps that cannot skip one.
 
     From ``t`` Taylor's bound ``h(t + s) >= h(t) + h'(t) s - M s^2 / 2`` (``M`` from
@@ -303,13 +328,27 @@ def _march(h, dh, f: _Flight, t_start, t_end, max_steps: int):
 
     Returns ``(t, reached_end, converged, steps)``: ``reached_end`` where no root lies in
     ``[t_start, t_end)``, ``converged`` where ``t`` is a root (to rounding) with none before it (or the
-    flight is NaN); neither where ``max_steps`` ran out.
+    flight is NaN); neither where ``max_steps`` ran out. ``h_dh(t, f)``, where given, returns
+    ``(h, dh)`` together (the same values, their sines and cosines computed once per step).
     """
+    h_dh = h_dh or (lambda t, ff: (h(t, ff), dh(t, ff)))
+    # The ball's speed at t_end, once: the curvature bound over [t, max(t_end, t)] reads it every step.
+    _, _, vx_end, vy_end = _ball(t_end, f)
+    speed_end = jnp.hypot(vx_end, vy_end)
+
+    def bound_from(t):
+        # _curvature_bound(f, t, max(t_end, t)), its end point's speed read from speed_end.
+        xa, ya, vxa, vya = _ball(t, f)
+        speed_a = jnp.hypot(vxa, vya)
+        speed = jnp.where(t > t_end, speed_a, jnp.maximum(speed_a, speed_end))
+        reach = jnp.hypot(xa, ya) + speed * (jnp.maximum(t_end, t) - t)
+        aw = f.amplitude * f.omega
+        return f.g + 2.0 * aw * speed + (aw * f.omega + aw**2) * reach
 
     def safe_step(t):
-        hv = jnp.maximum(h(t, f), 0.0)
-        slope = dh(t, f)
-        bound = _curvature_bound(f, t, jnp.maximum(t_end, t))
+        hv, slope = h_dh(t, f)
+        hv = jnp.maximum(hv, 0.0)
+        bound = bound_from(t)
         disc = jnp.sqrt(slope * slope + 2.0 * bound * hv)
         # Two forms of the same root, each free of cancellation in its own case.
         grow = (slope + disc) / bound
@@ -356,19 +395,22 @@ def _search(f: _Flight, max_steps: int = MARCH_STEPS) -> _Search:
     s_o = jnp.sin(f.phi_other)
     t_in = _line_crossing(f, f.theta + f.amplitude * (s_o - 1.0))
     t_out = _line_crossing(f, f.theta + f.amplitude * (s_o + 1.0))
-    t_hit, _, found, k_other = _march(_h_other, _dh_other, f, t_in, t_out, max_steps)
+    other = functools.partial(_h_dh_other, sin_phi_other=s_o)
+    t_hit, _, found, k_other = _march(_h_other, _dh_other, f, t_in, t_out, max_steps, other)
     tau = t_hit
     for _ in range(2):
-        tau = tau - _h_other(tau, f) / _dh_other(tau, f)
+        hv, slope = other(tau, f)
+        tau = tau - hv / slope
     tau = jnp.where(jnp.abs(tau - t_hit) <= 1e-9 * (1.0 + t_hit), tau, t_hit)
-    approach = -_dh_other(tau, f)
+    approach = -other(tau, f)[1]
 
     # The edge just left: the ball leaves it at relative normal speed w0 (e times the approach);
     # after a plastic impact (w0 = 0 to rounding, "contact") it separates iff the relative normal
     # acceleration a0 is positive, and the march starts where the third-order bound certifies h > 0.
     sep = _separation(f)
     t_start = jnp.where(sep.contact, jnp.minimum(_contact_clearance(f, sep, tau), tau), 0.0)
-    t_back, clear, back, k_same = _march(_h_same, _dh_same, f, t_start, tau, max_steps)
+    same = functools.partial(_h_dh_same, sin_phi_same=jnp.sin(f.phi_same))
+    t_back, clear, back, k_same = _march(_h_same, _dh_same, f, t_start, tau, max_steps, same)
 
     # A root at which the ball meets the edge with (almost) no relative normal velocity is a graze,
     # on either edge: the march converges onto a tangency too (linearly), so say so.
@@ -449,24 +491,8 @@ def _finish(state: State, params: ExactWedge, edge, found: _Search) -> ExactStep
     implicit derivative (:func:`_attach`), then the impact and the codes. Straight-line code (no
     loops), so ``jax.jvp`` columns of it share their primal (the fused atlas kernel's Jacobian).
     """
-    f = _flight_of(state, params, edge)
-    tau = _attach(found.time, f)
-
-    x, y, vx, vy = _ball(tau, f)
-    beta = _beta_other(tau, f)
-    # Mirror onto the right edge (x -> -x): the left edge at angle beta becomes the right one.
-    xm, vxm = -x, -vx
-    theta = params.theta
-    c, s, alpha = jnp.cos(theta), jnp.sin(theta), jnp.tan(theta)
-    vr_minus = (vxm * s + vy * c) / c
-    vn_component = (-vxm * c + vy * s) / s  # < 0 towards the fixed edge
-    dist = xm * jnp.sin(beta) + y * jnp.cos(beta)  # along the edge: > 0 on the ray
-    r = dist / c
-    phase = f.phase + f.omega * tau + jnp.pi  # mirrored onto the edge now hit
-    mu = theta - beta
-    mu_dot = params.amplitude * params.omega * jnp.cos(phase)
-    vr, vn = rotational_impact(vr_minus, -vn_component, r, mu, mu_dot, alpha, params.e)
-    nxt = State(vr, vn, r, phase)
+    nxt, tau, mu = _impact_state(state, params, edge, found.time)
+    vr, vn, r = nxt.vr, nxt.vn, nxt.r
 
     inputs_finite = jnp.isfinite(state.vr) & jnp.isfinite(state.vn) & jnp.isfinite(state.r) & jnp.isfinite(
         state.phase)
@@ -491,6 +517,48 @@ def _finish(state: State, params: ExactWedge, edge, found: _Search) -> ExactStep
     )):
         reason = jnp.where(bad, jnp.int32(code), reason)
     return ExactStep(nxt, tau, reason, leaving, found.approach, mu)
+
+
+def _impact_state(state: State, params: ExactWedge, edge, time, store=None):
+    """Return ``(next state, tau, mu)`` of the step whose impact time is ``time`` (a root of the search), differentiably.
+
+    ``tau`` carries the implicit derivative of the impact time (:func:`_attach`). The composition of
+    :func:`_flight_of`, :func:`_impact_ball` and :func:`_impact_of_ball` (the fused atlas kernel
+    pushes its Jacobian's columns through them one stage at a time). ``store``, when given, is
+    applied to the flight and to the ball at the impact; it changes no value.
+    """
+    store = store or (lambda *xs: xs)
+    f, = store(_flight_of(state, params, edge))
+    ball = store(*_impact_ball(f, time))
+    return _impact_of_ball(f.phase, *ball, params)
+
+
+def _impact_ball(f: _Flight, time):
+    """Return ``(x, y, vx, vy, beta, tau)``: the ball and the angle of the edge hit at the impact time ``time``.
+
+    ``tau`` is ``time`` with the implicit derivative of the impact time (:func:`_attach`).
+    """
+    tau = _attach(time, f)
+    x, y, vx, vy = _ball(tau, f)
+    return x, y, vx, vy, _beta_other(tau, f), tau
+
+
+def _impact_of_ball(phase0, x, y, vx, vy, beta, tau, params: ExactWedge):
+    """Return ``(next state, tau, mu)`` from the ball at the impact (:func:`_impact_ball`); ``phase0``: the flight's phase."""
+    # Mirror onto the right edge (x -> -x): the left edge at angle beta becomes the right one.
+    xm, vxm = -x, -vx
+    theta = params.theta
+    c, s, alpha = jnp.cos(theta), jnp.sin(theta), jnp.tan(theta)
+    vr_minus = (vxm * s + vy * c) / c
+    vn_component = (-vxm * c + vy * s) / s  # < 0 towards the fixed edge
+    dist = xm * jnp.sin(beta) + y * jnp.cos(beta)  # along the edge: > 0 on the ray
+    r = dist / c
+    phase = phase0 + params.omega * tau + jnp.pi  # mirrored onto the edge now hit
+    mu = theta - beta
+    mu_dot = params.amplitude * params.omega * jnp.cos(phase)
+    vr, vn = rotational_impact(vr_minus, -vn_component, r, mu, mu_dot, alpha, params.e)
+    nxt = State(vr, vn, r, phase)
+    return nxt, tau, mu
 
 
 def exact_step(state: State, params: ExactWedge, edge=0) -> tuple[State, Array]:
