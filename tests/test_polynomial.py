@@ -88,3 +88,21 @@ def test_spectral_radius_quartic_in_float32_is_right_to_float32():
     assert got.dtype == np.float32
     # Root conditioning: |dz| ~ eps |p|(|z|) / |p'(z)|, so a loose but dtype-scaled bound.
     np.testing.assert_allclose(got, expected, rtol=2e3 * np.finfo(np.float32).eps)
+
+
+def test_a_double_pair_on_the_circle_is_marginal_whatever_the_rounding():
+    """(lambda^2 - 2 cos(psi) lambda + 1)^2: z = 2 cos(psi) twice, disc = 0 exactly in exact arithmetic.
+
+    Rounded, disc is +-1e-16: the verdict must not follow its sign. A pair split off the circle by
+    a genuine amount (disc = -1e-6) stays unstable.
+    """
+    from wedgejax.polynomial import reciprocal_quartic_marginal
+
+    psi = np.linspace(0.1, 3.0, 30)
+    a = -4.0 * np.cos(psi)
+    b = 2.0 + 4.0 * np.cos(psi) ** 2
+    for db in (0.0, 4e-16, -4e-16, 1e-15):
+        assert np.all(np.asarray(reciprocal_quartic_marginal(jnp.asarray(a), jnp.asarray(b + db))))
+    assert not np.any(np.asarray(reciprocal_quartic_marginal(jnp.asarray(a), jnp.asarray(b + 2.5e-7))))
+    # Outside |z| < 2 it is unstable, double or not.
+    assert not np.any(np.asarray(reciprocal_quartic_marginal(jnp.asarray(np.full(3, -8.4)), jnp.full(3, 2 + 17.64))))

@@ -36,7 +36,7 @@ import numpy as np
 
 from .multipliers import PARABOLIC_TOLERANCE, Stability
 from .newton import wrap_angle
-from .polynomial import spectral_radius_quartic
+from .polynomial import reciprocal_quartic_marginal, spectral_radius_quartic
 from .reasons import Reason, first_reason
 
 PRECISIONS = ("float64", "mixed")
@@ -276,11 +276,7 @@ def _block(n, m, theta, e, amplitude, omega, g, *, radius, dtype, bounds=False):
     for num, den in pairs:
         stable = stable & (jnp.abs(num) < jnp.abs(den))
     # e = 1: lambda^4 + a lambda^3 + b lambda^2 + a lambda + 1 = lambda^2 (z^2 + a z + b - 2).
-    lim = 2.0 * (1.0 - PARABOLIC_TOLERANCE)
-    disc = c1 * c1 - 4.0 * (c2 - 2.0)
-    sq = jnp.sqrt(jnp.maximum(disc, 0.0))
-    z1, z2 = 0.5 * (-c1 + sq), 0.5 * (-c1 - sq)
-    marginal = (disc > 0.0) & (jnp.abs(z1) < lim) & (jnp.abs(z2) < lim)
+    marginal = reciprocal_quartic_marginal(c1, c2)
     conservative = e64 == 1.0
     cls = jnp.where(conservative, jnp.where(marginal, Stability.MARGINAL, Stability.UNSTABLE),
                     jnp.where(stable, Stability.STABLE, Stability.UNSTABLE))
@@ -325,7 +321,11 @@ def _block(n, m, theta, e, amplitude, omega, g, *, radius, dtype, bounds=False):
             inside = inside & (1.0 - jnp.abs(kk) > gap)
             outside = outside | (jnp.abs(kk) - 1.0 > gap)
         robust_dissipative = inside | outside
-        # The reciprocal test: bounds of disc and of z from those of c1, c2.
+        # The reciprocal test (polynomial.reciprocal_quartic_marginal): bounds of disc and of z from those of c1, c2.
+        lim = 2.0 * (1.0 - PARABOLIC_TOLERANCE)
+        disc = c1 * c1 - 4.0 * (c2 - 2.0)
+        sq = jnp.sqrt(jnp.maximum(disc, 0.0))
+        z1, z2 = 0.5 * (-c1 + sq), 0.5 * (-c1 - sq)
         ddisc = 2.0 * jnp.abs(c1) * dc[0] + 4.0 * dc[1] + 4.0 * eps * (c1 * c1 + 4.0 * jnp.abs(c2 - 2.0))
         dz = 0.5 * (dc[0] + ddisc / (2.0 * jnp.maximum(sq, 1e-30))) + 4.0 * eps
         real_pair = disc > SAFETY * ddisc

@@ -389,6 +389,29 @@ def _dominant_quartic_root(c1, c2, c3, c4):
     return jnp.where(ok, re - wr, re), jnp.where(ok, im - wi, im)
 
 
+#: A discriminant of the ``z`` quadratic within this many float64 ulps of its scale is a double pair.
+DOUBLE_PAIR_ULPS = 256.0
+
+
+def reciprocal_quartic_marginal(a: Array, b: Array) -> Array:
+    """Return True where ``lambda^4 + a lambda^3 + b lambda^2 + a lambda + 1`` has all roots on the unit circle.
+
+    It is ``lambda^2 (z^2 + a z + b - 2)`` with ``z = lambda + 1/lambda``: marginal where both ``z``
+    are real with ``|z| < 2``. A discriminant zero to rounding is a double pair of multipliers on
+    the circle, marginal: it is structural where the wedge decouples (``theta = 45`` deg, where the
+    two pairs of a period-two orbit coincide), and there its sign is only rounding, so a strict
+    ``disc > 0`` would make the class depend on the order of the arithmetic.
+    """
+    lim = 2.0 * (1.0 - PARABOLIC_TOLERANCE)
+    disc = a * a - 4.0 * (b - 2.0)
+    scale = 1.0 + a * a + 4.0 * jnp.abs(b - 2.0)
+    # float64's ulps in every dtype: below float32's resolution, where its own margins decide.
+    band = DOUBLE_PAIR_ULPS * float(np.finfo(np.float64).eps) * scale
+    sq = jnp.sqrt(jnp.maximum(disc, 0.0))
+    z1, z2 = (-a + sq) / 2.0, (-a - sq) / 2.0
+    return (disc > -band) & (jnp.abs(z1) < lim) & (jnp.abs(z2) < lim)
+
+
 def _reciprocal_marginal(poly: Array) -> Array:
     """Return True where a reciprocal polynomial of degree 2 or 4 has all roots on the unit circle."""
     d = poly.shape[-1] - 1
@@ -396,12 +419,7 @@ def _reciprocal_marginal(poly: Array) -> Array:
     if d == 2:
         return jnp.abs(poly[..., 1]) < lim
     if d == 4:
-        # lambda^4 + a lambda^3 + b lambda^2 + a lambda + 1 = lambda^2 (z^2 + a z + b - 2).
-        a, b = poly[..., 1], poly[..., 2]
-        disc = a * a - 4.0 * (b - 2.0)
-        sq = jnp.sqrt(jnp.maximum(disc, 0.0))
-        z1, z2 = (-a + sq) / 2.0, (-a - sq) / 2.0
-        return (disc > 0.0) & (jnp.abs(z1) < lim) & (jnp.abs(z2) < lim)
+        return reciprocal_quartic_marginal(poly[..., 1], poly[..., 2])
     return jnp.zeros(poly.shape[:-1], dtype=bool)
 
 
