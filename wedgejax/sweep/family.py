@@ -129,26 +129,41 @@ def _check(model, n, m, theta, e, amplitude, omega, g):
 # ----------------------------------------------------------------------------------------
 
 
-def _block_kernel(model: str, n: int, m: int, radius: bool, precision: str) -> Callable | None:
-    """Return :func:`wedgejax.kernels.atlas_kernel` for the orbit where it covers it (and block mode is on), else None.
+def _kernel_modules():
+    """Return the fused-kernel modules, tried in order: each has ``covers``, ``atlas_kernel`` and ``point_function``.
 
-    The one adapter to that module's block interface ``kernel(theta_row, e, amplitude_row, omega, g)
-    -> dict of (N_theta, N_A) arrays``: any orbit it returns a kernel for is swept in blocks.
+    :mod:`wedgejax.kernels` (rotational period one), :mod:`wedgejax.kernels_two` (rotational
+    period two), :mod:`wedgejax.kernels_exact` (exact model, period one; blocks only). A module that
+    does not cover an orbit returns None for it; the first that covers it is used, and none covering
+    it means the plain :func:`wedgejax.family.analyse` path.
+    """
+    from .. import kernels, kernels_exact, kernels_two
+
+    return (kernels, kernels_two, kernels_exact)
+
+
+def _block_kernel(model: str, n: int, m: int, radius: bool, precision: str) -> Callable | None:
+    """Return the block kernel (``atlas_kernel``) of the first kernel module that covers the orbit (block mode on), else None.
+
+    The one adapter to the modules' block interface ``kernel(theta_row, e, amplitude_row, omega, g)
+    -> dict of (N_theta, N_A) arrays``: any orbit a module returns a kernel for is swept in blocks.
     """
     if not (FUSED_KERNEL and BLOCK_MODE):
         return None
-    from .. import kernels
-
-    return kernels.atlas_kernel(model, n, m, radius=bool(radius), precision=precision)
+    for module in _kernel_modules():
+        if module.covers(model, n, m):
+            return module.atlas_kernel(model, n, m, radius=bool(radius), precision=precision)
+    return None
 
 
 def _fused_kernel(model: str, n: int, m: int, radius: bool = True) -> Callable | None:
-    """Return :func:`wedgejax.kernels.point_function` for the orbit where that module covers it, else None."""
+    """Return the per-point ``point_function`` of the first kernel module that covers the orbit, else None."""
     if not FUSED_KERNEL:
         return None
-    from .. import kernels
-
-    return kernels.point_function(model, n, m, radius=radius)
+    for module in _kernel_modules():
+        if module.covers(model, n, m):
+            return module.point_function(model, n, m, radius=radius)
+    return None
 
 
 @functools.cache

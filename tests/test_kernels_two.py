@@ -1,0 +1,124 @@
+"""The fused period-two kernel (``wedgejax.kernels_two``) against the plain path.
+
+The plain path (``jax.vmap`` of :func:`wedgejax.family.analyse`) tabulates ``1/A(rho)`` per point,
+solves ``A(rho) = amplitude`` with its full Newton steps, takes ``jacfwd`` of the two-impact map
+(59)-(64) on stacked vectors and finds every root of the characteristic polynomial: an independent
+computation of the classes. Checked: existence, reason and class point for point on grids that
+hold stable, unstable and missing orbits (and marginal ones at e = 1); the spectral radius; the
+sweep's block mode against the sweep with the fused kernels off; jit, and no kernel for precision
+'mixed' (refused, not silently float32).
+"""
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from wedgejax import kernels_two
+from wedgejax import sweep as sw
+from wedgejax.family import analyse
+from wedgejax.multipliers import Stability
+
+DEG = np.pi / 180
+OMEGA, G = 2.0 * np.pi, 9.81
+# Around the stable tongue of the (2, 1) and (3, 1) orbits (theta near 42 deg, A of a few degrees).
+THETA = np.linspace(36.0, 50.0, 29) * DEG
+AMPLITUDE = np.linspace(0.5, 12.0, 47) * DEG
+
+
+@functools.cache
+def _plain_function(n, m):
+    return jax.jit(jax.vmap(lambda t, e, a: analyse("rotational", n, m, t, e, a, OMEGA, G), in_axes=(0, None, 0)))
+
+
+def plain(n, m, theta, e, amplitude):
+    t, a = np.meshgrid(theta, amplitude, indexing="ij")
+    r = _plain_function(n, m)(t.ravel(), jnp.float64(e), a.ravel())
+    return {k: np.asarray(getattr(r, k)).reshape(t.shape) for k in ("exists", "reason", "stability", "spectral_radius")}
+
+
+def test_covers_only_the_period_two_families():
+    assert kernels_two.covers("rotational", 2, 1) and kernels_two.covers("rotational", 3, 1)
+    assert not kernels_two.covers("rotational", 1, 1) and not kernels_two.covers("rotational", 3, 2)
+    assert not kernels_two.covers("fixed", 2, 1)
+    assert kernels_two.atlas_kernel("rotational", 1, 1) is None
+
+
+@pytest.mark.parametrize("n,m", [(2, 1), (3, 1)])
+@pytest.mark.parametrize("e", [0.5, 0.8, 1.0])
+def test_classes_equal_plain_path(n, m, e):
+    ref = plain(n, m, THETA, e, AMPLITUDE)
+    out = kernels_two.atlas_kernel("rotational", n, m, radius=True)(THETA, e, AMPLITUDE, OMEGA, G)
+    for k in ("exists", "reason", "stability"):
+        np.testing.assert_array_equal(np.asarray(out[k]), ref[k].astype(np.asarray(out[k]).dtype), err_msg=k)
+    classes = set(np.unique(ref["stability"]))
+    assert {Stability.UNSTABLE, Stability.NONE} <= classes  # not vacuous
+    assert (Stability.MARGINAL if e == 1.0 else Stability.STABLE) in classes
+    ex = ref["exists"]
+    got = np.asarray(out["spectral_radius"])
+    assert np.all(np.isnan(got[~ex]))
+    # Same polynomial up to the rounding of two Jacobians; a double root (the whole theta = 45 deg
+    # row at e = 1, 1/29 of the grid) is only sqrt(eps)-conditioned, hence the looser maximum.
+    rel = np.abs(got[ex] - ref["spectral_radius"][ex]) / ref["spectral_radius"][ex]
+    assert np.quantile(rel, 0.95) < 1e-9 and np.max(rel) < 1e-6
+
+
+def test_sweep_block_mode_equals_the_plain_sweep(monkeypatch):
+    theta, amplitude = THETA[::2], AMPLITUDE[::3]
+    fused = sw.sweep("rotational", 2, 1, theta, 0.8, amplitude, state=False, progress=False)
+    assert fused.run.get("mode") == "blocks"
+    monkeypatch.setattr(sw.family, "FUSED_KERNEL", False)
+    sw._point_function.cache_clear()
+    try:
+        without = sw.sweep("rotational", 2, 1, theta, 0.8, amplitude, state=False, progress=False)
+    finally:
+        monkeypatch.undo()
+        sw._point_function.cache_clear()
+    assert without.run.get("mode") != "blocks"
+    for k in ("exists", "reason", "stability"):
+        np.testing.assert_array_equal(getattr(fused, k), getattr(without, k), err_msg=k)
+    np.testing.assert_allclose(fused.spectral_radius, without.spectral_radius, rtol=1e-6)
+
+
+def test_point_function_equals_plain_path_and_vmaps():
+    point = kernels_two.point_function("rotational", 2, 1, radius=True)
+    t, a = np.meshgrid(THETA[::4], AMPLITUDE[::6], indexing="ij")
+    out = jax.jit(point)(t, 0.5, a, OMEGA, G)
+    ref = plain(2, 1, THETA[::4], 0.5, AMPLITUDE[::6])
+    for k in ("exists", "reason", "stability"):
+        np.testing.assert_array_equal(np.asarray(out[k]), ref[k].astype(np.asarray(out[k]).dtype), err_msg=k)
+    # vmap over the restitution: each row is the call at that e.
+    rows = jax.vmap(lambda e: point(t[0], e, a[0], OMEGA, G)["stability"])(jnp.array([0.5, 0.8]))
+    np.testing.assert_array_equal(np.asarray(rows[1]), plain(2, 1, THETA[:1], 0.8, AMPLITUDE[::6])["stability"][0])
+
+
+def test_no_mixed_precision_kernel():
+    assert kernels_two.atlas_kernel("rotational", 2, 1, precision="mixed") is None
+    with pytest.raises(ValueError, match="precision"):
+        kernels_two.atlas_kernel("rotational", 2, 1, precision="half")
+
+
+def test_right_angled_wedge_double_pair_is_marginal_on_both_paths():
+    """At theta = 45 deg the wedge decouples into two equal bouncers: the (2, 1) orbit's two pairs of
+    multipliers coincide (a structural double pair). At e = 1, where the pair is on the unit circle,
+    the class must be MARGINAL on both paths (not the sign of a rounding-level discriminant), and
+    UNSTABLE where it is real off the circle."""
+    theta, amplitude = np.array([45.0 * DEG]), np.linspace(0.5, 12.0, 24) * DEG
+    ref = plain(2, 1, theta, 1.0, amplitude)
+    t, a = np.meshgrid(theta, amplitude, indexing="ij")
+    mult = np.asarray(_plain_multipliers(t.ravel(), a.ravel()))[ref["exists"].ravel()]
+    gaps = np.sort(np.abs(mult[:, :, None] - mult[:, None, :]).reshape(len(mult), -1), axis=1)[:, 4]
+    assert np.all(gaps < 1e-6)  # after the 4 zeros of the diagonal: the two pairs coincide
+    on_circle = np.all(np.abs(np.abs(mult) - 1.0) < 1e-6, axis=1)
+    assert 3 <= on_circle.sum() < len(mult)  # both cases occur
+    stability = ref["stability"][ref["exists"]]
+    np.testing.assert_array_equal(stability, np.where(on_circle, Stability.MARGINAL, Stability.UNSTABLE))
+    out = kernels_two.atlas_kernel("rotational", 2, 1)(theta, 1.0, amplitude, OMEGA, G)
+    np.testing.assert_array_equal(np.asarray(out["stability"]), ref["stability"].astype(np.int8))
+
+
+@jax.jit
+def _plain_multipliers(t, a):
+    return jax.vmap(lambda t, a: analyse("rotational", 2, 1, t, 1.0, a, OMEGA, G).multipliers)(t, a)
