@@ -6,6 +6,7 @@ closed forms (55), (57), (58) of the paper typed out here; the Liouville (flux) 
 determinant, derived in docs/exact.md; the paper's printed (66).
 """
 
+import functools
 import io
 import json
 import math
@@ -572,3 +573,106 @@ def test_plastic_impact_the_ball_leaves_only_where_the_edge_pulls_away_faster_th
             np.testing.assert_allclose(wrapped(s - want), 0.0, atol=1e-8 * (1 + np.abs(want).max()))
         _, _, reason, mult = ex.classify("exact", 1, 1, theta, 0.0, amplitude)
         assert int(reason) == Reason.OK and abs(np.prod(mult).real) < 1e-12  # det = e^2 = 0
+
+
+# ----------------------------------------------------------------------------------------
+# The fused period-one kernel (wedgejax.kernels_exact) against the plain path, point for point.
+# ----------------------------------------------------------------------------------------
+
+# theta 5-60 deg x A 0.5-30 deg: stable and unstable orbits, amplitudes below the minimum (58),
+# edges out of range; e = 0 adds the plastic impacts (NOT_LEAVING where the edge does not pull away).
+FUSED_THETA = np.linspace(5.0, 60.0, 24) * DEG
+FUSED_AMPLITUDE = np.linspace(0.5, 30.0, 30) * DEG
+FUSED_E = (0.0, 0.5, 0.9, 1.0)
+# The fused radius is the largest root of the same polynomial by another route (the quartic's
+# dominant root against every root): a few hundred ulps apart on these grids.
+RADIUS_RTOL = 1e6 * float(np.finfo(np.float64).eps)
+
+
+@functools.cache
+def plain_exact(n, m):
+    """The plain path, jitted once per orbit: wedgejax.family.analyse point by point (vmapped)."""
+    from wedgejax.family import analyse
+
+    def one(theta, e, amplitude):
+        r = analyse("exact", n, m, theta, e, amplitude, TWO_PI, G)
+        return {"exists": r.exists, "reason": r.reason, "stability": r.stability, "spectral_radius": r.spectral_radius}
+
+    return jax.jit(jax.vmap(one, in_axes=(0, None, 0)))
+
+
+def plain_grid(e, theta=FUSED_THETA, amplitude=FUSED_AMPLITUDE, n=1, m=1):
+    th, am = np.meshgrid(theta, amplitude, indexing="ij")
+    return {k: np.asarray(v).reshape(th.shape) for k, v in plain_exact(n, m)(th.ravel(), e, am.ravel()).items()}
+
+
+def assert_same_as_plain(out, want, radius=True, where=""):
+    for name in ("exists", "reason", "stability"):
+        np.testing.assert_array_equal(np.asarray(out[name]).astype(int), want[name].astype(int), err_msg=f"{name} {where}")
+    if radius:
+        got = np.asarray(out["spectral_radius"])
+        np.testing.assert_array_equal(np.isnan(got), np.isnan(want["spectral_radius"]), err_msg=where)
+        np.testing.assert_allclose(got, want["spectral_radius"], rtol=RADIUS_RTOL, err_msg=where)
+
+
+def test_fused_exact_kernel_equals_the_plain_path_point_for_point():
+    from wedgejax import kernels_exact as kex
+
+    kernel = kex.atlas_kernel("exact", 1, 1, radius=True)
+    seen_reasons, seen_classes = set(), set()
+    for e in FUSED_E:
+        want = plain_grid(e)
+        out = kernel(FUSED_THETA, e, FUSED_AMPLITUDE, TWO_PI, G)
+        assert out["stability"].shape == (FUSED_THETA.size, FUSED_AMPLITUDE.size)
+        assert_same_as_plain(out, want, where=f"e = {e}")
+        assert not np.any(out["recomputed"])  # the seed is the orbit: Newton does not iterate here
+        seen_reasons |= {int(r) for r in np.unique(want["reason"])}
+        seen_classes |= {int(c) for c in np.unique(want["stability"])}
+    # The grid decides something: every class, and orbits missing for several reasons.
+    assert seen_classes == {Stability.STABLE, Stability.MARGINAL, Stability.UNSTABLE, Stability.NONE}
+    assert seen_reasons >= {Reason.OK, Reason.BELOW_MINIMUM_AMPLITUDE, ex.EDGE_OUT_OF_RANGE, Reason.NOT_LEAVING}
+    # Without the radius (another program: the roots skipped) the same classes and codes.
+    bare = kex.atlas_kernel("exact", 1, 1, radius=False)(FUSED_THETA, 0.5, FUSED_AMPLITUDE, TWO_PI, G)
+    assert "spectral_radius" not in bare
+    assert_same_as_plain(bare, plain_grid(0.5), radius=False, where="radius=False")
+
+
+def test_fused_exact_kernel_recomputes_newtons_points_with_the_plain_path(monkeypatch):
+    """Where Newton would iterate the kernel hands the point to the plain path: forced here everywhere."""
+    from wedgejax import kernels_exact as kex
+
+    monkeypatch.setattr(kex, "NEWTON_TOLERANCE", -1.0)  # no seed converges: every admissible point flagged
+    kernel = kex.atlas_kernel.__wrapped__("exact", 1, 1, radius=True)  # a fresh kernel (the cache holds the usual one)
+    theta, amplitude = FUSED_THETA[::3], FUSED_AMPLITUDE[::2]
+    out = kernel(theta, 0.5, amplitude, TWO_PI, G)
+    want = plain_grid(0.5, theta, amplitude)
+    # Every orbit that exists was flagged (its seed's flight is admissible) and solved again.
+    assert np.any(out["recomputed"]) and np.all(out["recomputed"][want["exists"]])
+    assert_same_as_plain(out, want, where="recomputed")
+
+
+def test_fused_exact_kernel_under_jit_and_vmap():
+    from wedgejax import kernels_exact as kex
+
+    kernel = kex.atlas_kernel("exact", 1, 1, radius=True)
+    theta, amplitude = FUSED_THETA[::2], FUSED_AMPLITUDE[::3]
+    es = jnp.asarray([0.5, 0.9])
+    both = jax.jit(jax.vmap(kernel, in_axes=(None, 0, None, None, None)))(theta, es, amplitude, TWO_PI, G)
+    for i, e in enumerate((0.5, 0.9)):
+        assert_same_as_plain({k: v[i] for k, v in both.items()}, plain_grid(e, theta, amplitude), where=f"vmap e = {e}")
+
+
+def test_exact_sweep_uses_the_fused_kernel_in_blocks_and_equals_the_plain_sweep(monkeypatch):
+    from wedgejax.sweep import family, sweep
+
+    theta, amplitude = np.array([10.0, 25.0, 40.0, 55.0]) * DEG, np.array([2.0, 8.0, 14.0, 22.0, 29.0]) * DEG
+    es = np.array([0.5, 0.9])
+    fused = sweep("exact", 1, 1, theta, es, amplitude, state=False, progress=False)
+    assert fused.metadata.get("kernel") == "atlas-blocks"
+    monkeypatch.setattr(family, "FUSED_KERNEL", False)  # the plain path: analyse per point
+    plain = sweep("exact", 1, 1, theta, es, amplitude, state=False, progress=False)
+    assert plain.metadata.get("kernel") != "atlas-blocks" and plain.metadata["key"] != fused.metadata["key"]
+    for name in ("exists", "reason", "stability"):
+        np.testing.assert_array_equal(getattr(fused, name), getattr(plain, name), err_msg=name)
+    np.testing.assert_allclose(fused.spectral_radius, plain.spectral_radius, rtol=RADIUS_RTOL)
+    assert np.any(fused.stable) and np.any(fused.exists & ~fused.stable)

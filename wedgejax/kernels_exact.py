@@ -35,10 +35,11 @@ import jax.numpy as jnp
 
 from . import exact as ex
 from .kernels import _char_poly, _recompute, _schur_cohn, _stored
-from .multipliers import PARABOLIC_TOLERANCE, Stability, polynomial_roots
+from .multipliers import Stability
 from .newton import wrap_angle
 from .orbits import rotational_orbit
 from .params import State
+from .polynomial import reciprocal_quartic_marginal, spectral_radius_quartic
 from .reasons import Reason
 
 # The tolerance of the plain path's Newton (exact.exact_orbit_from_seed's default).
@@ -50,6 +51,43 @@ EARLIER = 1e-9
 def covers(model: str, n: int, m: int) -> bool:
     """Return True where this module has a fused kernel: the exact model's period-one (2m - 1, m) orbits."""
     return model == "exact" and int(n) == 2 * int(m) - 1 and int(m) >= 1
+
+
+def _jacobian_columns(state, params, time):
+    """Return the four columns ``d(next state)/d(state)`` of the exact step whose impact time is ``time``.
+
+    Forward mode (``jax.jvp``: exact AD, the impact time's implicit derivative included) pushed one
+    stage at a time through the step's straight-line part (:func:`wedgejax.exact._impact_state` =
+    :func:`~wedgejax.exact._flight_of`, :func:`~wedgejax.exact._impact_ball`,
+    :func:`~wedgejax.exact._impact_of_ball`), each stage's values and tangents stored before the
+    next reads them: XLA otherwise copies the whole chain of primal sines and cosines into the
+    fusion of each of the sixteen entries.
+    """
+    names = ("px", "py", "vx", "vy", "phase")  # the flight's fields that depend on the state
+
+    def flight(*x):
+        f = ex._flight_of(State(*x), params, 0)
+        return tuple(getattr(f, k) for k in names)
+
+    primal = tuple(state)
+    zero, one = jnp.zeros_like(state.vr), jnp.ones_like(state.vr)
+    units = [tuple(one if i == j else zero for i in range(4)) for j in range(4)]
+    f0 = ex._flight_of(state, params, 0)
+    dyn = flight(*primal)
+    d_dyn = [jax.jvp(flight, primal, u)[1] for u in units]
+    f0, dyn, d_dyn = _stored(f0, dyn, d_dyn)
+
+    def ball(*d):
+        return ex._impact_ball(f0._replace(**dict(zip(names, d))), time)
+
+    b = ball(*dyn)
+    d_b = [jax.jvp(ball, dyn, t)[1] for t in d_dyn]
+    b, d_b = _stored(b, d_b)
+
+    def impact(phase0, *bb):
+        return tuple(ex._impact_of_ball(phase0, *bb, params)[0])
+
+    return [jax.jvp(impact, (dyn[4], *b), (t[4], *tb))[1] for t, tb in zip(d_dyn, d_b)]
 
 
 def _orbit_and_jacobian(n, m, theta, e, amplitude, omega, g):
@@ -72,17 +110,11 @@ def _orbit_and_jacobian(n, m, theta, e, amplitude, omega, g):
 
     found = ex._find(state, tied, 0)
 
-    def step(vr, vn, r, phase):
-        out = ex._finish(State(vr, vn, r, phase), tied, 0, found)
-        return out.state, (out.reason, out.time)
+    out = ex._finish(state, tied, 0, found)
+    nxt, code, time = out.state, out.reason, out.time
 
+    columns = _jacobian_columns(state, tied, found.time)
     primal = tuple(state)
-    nxt, (code, time) = step(*primal)
-    zero, one = jnp.zeros(shape), jnp.ones(shape)
-    columns = []
-    for j in range(4):
-        tangent = tuple(one if i == j else zero for i in range(4))
-        columns.append(jax.jvp(lambda *x: step(*x)[0], primal, tangent)[1])
 
     # Newton's first pass (exact._newton_tied): the residual and its error at the seed.
     diff = [nxt.vr - state.vr, nxt.vn - state.vn, nxt.r - state.r, wrap_angle(nxt.phase - state.phase)]
@@ -102,6 +134,9 @@ def _orbit_and_jacobian(n, m, theta, e, amplitude, omega, g):
     reason = jnp.where(exists, reason, seed.reason).astype(jnp.int32)
     # models.iterate masks an inadmissible step with NaN (ExactWedge.step_with_reason).
     a = [[jnp.where(bad, jnp.nan, columns[j][i]) for j in range(4)] for i in range(4)]
+    # Stored: the polynomial, the tests and the masks all read the sixteen entries (XLA would
+    # copy the whole Jacobian's chain into each of their fusions).
+    reason, a, flags = _stored(reason, a, flags)
     return reason, a, flags
 
 
@@ -113,28 +148,23 @@ def _classify(reason, a, e, *, radius):
         for x in row:
             finite_jac = finite_jac & jnp.isfinite(x)
     exists_jac = finite_jac
-    c = _char_poly(a)
-    if radius:
-        c = _stored(*c)
+    c = _stored(*_char_poly(a))  # read by the Schur-Cohn test, the e = 1 test and the roots
     c1, c2, c3, c4 = c
     finite_poly = jnp.isfinite(c1) & jnp.isfinite(c2) & jnp.isfinite(c3) & jnp.isfinite(c4)
     stable = finite_poly
     for num, den in _schur_cohn([c4, c3, c2, c1, jnp.ones_like(c1)]):
         stable = stable & (jnp.abs(num) < jnp.abs(den))
     # e = 1: lambda^4 + a lambda^3 + b lambda^2 + a lambda + 1 = lambda^2 (z^2 + a z + b - 2).
-    lim = 2.0 * (1.0 - PARABOLIC_TOLERANCE)
-    disc = c1 * c1 - 4.0 * (c2 - 2.0)
-    sq = jnp.sqrt(jnp.maximum(disc, 0.0))
-    z1, z2 = 0.5 * (-c1 + sq), 0.5 * (-c1 - sq)
-    marginal = (disc > 0.0) & (jnp.abs(z1) < lim) & (jnp.abs(z2) < lim)
+    marginal = reciprocal_quartic_marginal(c1, c2)
     cls = jnp.where(e == 1.0, jnp.where(marginal, Stability.MARGINAL, Stability.UNSTABLE),
                     jnp.where(stable, Stability.STABLE, Stability.UNSTABLE))
     cls = jnp.where(exists_jac, cls, Stability.NONE).astype(jnp.int8)
     out = {}
     if radius:
-        poly = jnp.stack(jnp.broadcast_arrays(jnp.ones_like(c1), c1, c2, c3, c4), axis=-1)
-        poly = jnp.where(exists_jac[..., None], poly, jnp.array([1.0, -2.0, 1.5, -0.5, 0.0625]))
-        rho = jnp.max(jnp.abs(polynomial_roots(poly)), axis=-1)
+        # The largest root modulus only (polynomial.spectral_radius_quartic, as wedgejax.kernels);
+        # a harmless polynomial ((z - 1/2)^4) where the orbit or its Jacobian is missing.
+        safe = [jnp.where(exists_jac, x, v) for x, v in zip(c, (-2.0, 1.5, -0.5, 0.0625))]
+        rho = spectral_radius_quartic(*safe)
         out["spectral_radius"] = jnp.where(exists_jac, rho, jnp.nan)
         finite_out = jnp.isfinite(rho)
     else:
@@ -205,4 +235,16 @@ def atlas_kernel(model: str, n: int, m: int, *, radius: bool = False, precision:
     return kernel
 
 
-__all__ = ["NEWTON_TOLERANCE", "atlas_kernel", "covers"]
+def point_function(model: str, n: int, m: int, *, radius: bool = True) -> Callable | None:
+    """Return None: the exact kernel has no per-point form (the sweep then uses the plain path point by point).
+
+    The interface of :func:`wedgejax.kernels.point_function`. The kernel's exactness rests on
+    recomputing, with the plain path, the points where Newton would iterate; a per-point function
+    under ``vmap`` would run that path (its loops) on every point, which is slower than the plain
+    path alone. The sweep reaches the kernel through :func:`atlas_kernel` (block mode).
+    """
+    del model, n, m, radius
+    return None
+
+
+__all__ = ["NEWTON_TOLERANCE", "atlas_kernel", "covers", "point_function"]
