@@ -341,10 +341,12 @@ def amplitude_boundaries(theta, e, lo, hi, omega=TWO_PI, g=STANDARD_GRAVITY, *, 
     """
     if not covers(model, n, m):
         raise ValueError(f"amplitude_boundaries covers the rotational (2m - 1, m) orbits, not {model} ({n}, {m})")
-    if jnp.zeros((), jnp.float64).dtype != jnp.float64:
+    if jax.dtypes.canonicalize_dtype(jnp.float64) != jnp.float64:  # jax_enable_x64 is off
         raise ValueError("amplitude_boundaries needs float64: enable it with jax.config.update('jax_enable_x64', "
                          "True) (in float32 boundaries near the existence limit are lost or misplaced)")
-    return _amplitude_boundaries(theta, e, lo, hi, omega, g, n=int(n), m=int(m), residuals=bool(residuals))
+    # float64 arrays here (not inside the jit): float32 or Python-float inputs reuse the same compilation
+    args = (jnp.asarray(x, jnp.float64) for x in (theta, e, lo, hi, omega, g))
+    return _amplitude_boundaries(*args, n=int(n), m=int(m), residuals=bool(residuals))
 
 
 @partial(jax.jit, static_argnames=("n", "m", "residuals"))
