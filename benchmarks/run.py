@@ -316,7 +316,58 @@ def section_gpu(args) -> dict:
     return {"rows": rows}
 
 
-BENCHMARKS = {"kernel": section_kernel, "counts": section_counts, "gpu": section_gpu}
+def section_cli_sweep(args) -> dict:
+    """``wedgejax sweep --no-state`` of the (1,1) family: points/s with the start-up cancelled (big minus small grid)."""
+    import subprocess
+    import tempfile
+
+    small, big = (100, 1000) if args.quick else (300, 3000)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, XDG_CACHE_HOME=os.path.join(tmp, "cache"))
+
+        def call(side, extra, tag):
+            out = os.path.join(tmp, f"{tag}-{side}.npz")  # a fresh --out each run
+            cmd = ["wedgejax", "sweep", "--no-state", "--theta", f"1:89:{side}", "--e", "0.5", "--amplitude",
+                   f"0.1:45:{side}", "--out", out, "--quiet", "--no-resume", *extra]
+            t0 = time.perf_counter()
+            subprocess.run(cmd, check=True, env=env, capture_output=True)
+            return time.perf_counter() - t0
+
+        for extra, what in (([], "with the spectral radius (the default)"),
+                            (["--no-radius"], "classes only, `--no-radius`")):
+            tag = "r" if not extra else "c"
+            call(small, extra, tag + "warm")  # fills the compilation cache: the timed calls are second calls
+            t_small = min(call(small, extra, f"{tag}s{i}") for i in range(2))
+            t_big = min(call(big, extra, f"{tag}b{i}") for i in range(2))
+            points = big * big - small * small
+            rows.append(row(f"`wedgejax sweep --no-state` {what}, {big}² minus {small}²", points, None,
+                            t_big - t_small, wall_small_s=t_small, wall_big_s=t_big))
+            print(_fmt(rows[-1]), flush=True)
+    notes = [f"Each command a fresh process with a warm compilation cache (`XDG_CACHE_HOME` in a temporary "
+             f"folder, filled by a first call); `{small}²` and `{big}²` points, best of two; the difference cancels "
+             "the start-up (import, loading the programs, writing the file's header)."]
+    return {"rows": rows, "notes": notes}
+
+
+def _section(module: str, name: str):
+    """Return a section that imports ``module.name`` when run (each bench file is its own script too)."""
+    def run(args):
+        import importlib
+
+        return getattr(importlib.import_module(module), name)(args)
+
+    run.__doc__ = f"`benchmarks/{module}.py`'s `{name}`"
+    return run
+
+
+BENCHMARKS = {"kernel": section_kernel, "counts": section_counts, "cli_sweep": section_cli_sweep,
+              "period_two": _section("bench_period_two", "section_period_two"),
+              "exact": _section("bench_exact", "section_exact"),
+              "boundaries": _section("bench_boundaries_bulk", "section_boundaries"),
+              "gpu": section_gpu}
+TITLES = {"cli_sweep": "Command-line sweep, rotational (1,1)", "period_two": "Period-two (2,1) atlas",
+          "exact": "Exact-model atlas", "boundaries": "Typed boundaries in bulk"}
 
 
 # ----------------------------------------------------------------------------------------
@@ -393,10 +444,38 @@ def markdown(results: dict) -> str:
         for note in gpu.get("notes", []):
             lines.append(f"GPU: {note}.")
         lines.append("")
+    for name, title in TITLES.items():
+        sec = results.get(name)
+        if sec:
+            lines += _generic(title, sec)
     for note in results.get("notes", []):
         lines.append(note)
     lines += ["", END]
     return "\n".join(lines)
+
+
+def _generic(title: str, sec: dict) -> list:
+    """Return the markdown of a section's rows (points/s table), its agreement counts and notes."""
+    lines = [f"### {title}", ""]
+    if sec.get("grid"):
+        lines += [f"{sec['grid']} (run by {sec.get('run', '?')}).", ""]
+    else:
+        lines += [f"Run by {sec.get('run', '?')}.", ""]
+    if sec.get("rows"):
+        lines += ["| way | points | compile [s] | warm [s] | points/s | vs previous | load |",
+                  "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+        for r in sec["rows"]:
+            lines.append(f"| {r['way']} | {r['points']} | {_g(r.get('compile_s'), '.2f')} | {r['warm_s']:.3g} | "
+                         f"{r['points_per_s']:.3g} | {_g(r.get('vs_previous'), '.2f')}{'×' if r.get('vs_previous') else ''} | "
+                         f"{r['load']:.1f} |")
+        lines.append("")
+    for k, v in (sec.get("agreement") or {}).items():
+        lines.append(f"* {k.replace('_', ' ')}: {_g(v) if isinstance(v, float) else v}")
+    if sec.get("agreement"):
+        lines.append("")
+    for note in sec.get("notes", []):
+        lines += [note, ""]
+    return lines
 
 
 def write_readme(text: str) -> None:
