@@ -249,3 +249,34 @@ def test_program_store_gives_the_kernels_answer_and_loads_it_without_tracing(tmp
     stored = ProgramStore(tmp_path).call(scan_points, ("rotational", 1, 1), (frame, u))
     for a, b in zip(jax.tree_util.tree_leaves(direct), jax.tree_util.tree_leaves(stored)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_sweep_through_the_program_store_equals_the_traced_sweep(tmp_path):
+    """Block mode with its kernel loaded from the store: the atlas of the traced kernel, bit for bit,
+    and a second store (a second process) builds it without tracing the kernel again."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    from wedgejax.cli.cache import ProgramStore
+    from wedgejax.sweep import sweep
+
+    theta, amplitude = np.deg2rad(np.linspace(5.0, 70.0, 7)), np.deg2rad(np.linspace(0.5, 20.0, 9))
+    direct = sweep("rotational", 2, 1, theta, 0.5, amplitude, state=False, progress=False)
+    first = sweep("rotational", 2, 1, theta, 0.5, amplitude, state=False, progress=False,
+                  programs=ProgramStore(tmp_path))
+    assert first.run["mode"] == "blocks" and len(list(tmp_path.glob("jitted-*.jaxexport"))) == 1
+    exported = jax.export.export
+
+    def refuse(*a, **k):
+        raise AssertionError("the stored kernel was exported (traced) again")
+
+    jax.export.export = refuse
+    try:
+        second = sweep("rotational", 2, 1, theta, 0.5, amplitude, state=False, progress=False,
+                       programs=ProgramStore(tmp_path))
+    finally:
+        jax.export.export = exported
+    for atlas in (first, second):
+        for name in ("exists", "reason", "stability", "spectral_radius"):
+            np.testing.assert_array_equal(np.asarray(getattr(atlas, name)), np.asarray(getattr(direct, name)),
+                                          err_msg=name)

@@ -83,13 +83,15 @@ def _run_sweep(args) -> int:
                         "FILE.npz")
     import jax
 
+    from .cli.cache import program_store
+
     try:
         atlas = sweep(args.model, args.n, args.m, np.deg2rad(theta_deg), e,
                       amplitude_to_internal(args.model, amplitude), omega=args.omega, g=args.g,
                       chunk_size=args.chunk_size, multipliers=args.multipliers, state=args.state,
                       progress=False if args.quiet else None, out=args.out, parallel=args.parallel,
                       resume=not args.no_resume, coexistence=args.coexistence, radius=not args.no_radius,
-                      precision=args.precision)
+                      precision=args.precision, programs=program_store())
     except SweepError as err:
         raise UserError(str(err)) from None
     except KeyboardInterrupt:

@@ -103,13 +103,17 @@ class ProgramStore:
         self._source = None
         self._programs = {}  # key -> (jitted call, output treedef)
 
-    def _key(self, fn, static, in_tree, avals) -> str:
+    def _key(self, fn, static, in_tree, avals, name=None) -> str:
         import hashlib
+
+        import jax
 
         if self._source is None:
             self._source = source_hash()
-        name = f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', repr(fn))}"
-        text = repr((name, static, str(in_tree), avals, self._source))
+        if name is None:
+            name = f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', repr(fn))}"
+        # The backend too: an exported program runs only on the platform it was lowered for.
+        text = repr((name, static, str(in_tree), avals, self._source, jax.default_backend()))
         return hashlib.sha256(text.encode()).hexdigest()[:32]
 
     def _load_or_export(self, key, fn, static, in_tree, avals):
@@ -159,6 +163,27 @@ class ProgramStore:
             self._programs[key] = self._load_or_export(key, fn, tuple(static), in_tree, avals)
         run, out_tree = self._programs[key]
         return jax.tree_util.tree_unflatten(out_tree, run(*leaves))
+
+
+    def jitted(self, name: tuple, fn, specs):
+        """Return ``jax.jit`` of ``fn(*arrays)`` for arrays shaped as ``specs``, through its stored program.
+
+        ``name`` identifies ``fn`` in the key (a closure's qualified name does not: e.g. the
+        kernel of :func:`wedgejax.kernels.atlas_kernel` for one orbit and options). The result can be
+        lowered and compiled ahead of time (``.lower(*specs).compile()``) like any jitted function;
+        one object per key, so callers' caches keyed on it hit.
+        """
+        import jax
+        import numpy as np
+
+        specs = [jax.ShapeDtypeStruct(tuple(s.shape), np.dtype(s.dtype)) for s in specs]
+        leaves, in_tree = jax.tree_util.tree_flatten(tuple(specs))
+        avals = tuple((tuple(x.shape), np.dtype(x.dtype).str) for x in leaves)
+        key = "jitted-" + self._key(fn, (), in_tree, avals, name=repr(name))
+        if key not in self._programs:
+            run, out_tree = self._load_or_export(key, fn, (), in_tree, avals)
+            self._programs[key] = (jax.jit(lambda *a: jax.tree_util.tree_unflatten(out_tree, run(*a))), None)
+        return self._programs[key][0]
 
 
 def _fields(exported) -> dict:

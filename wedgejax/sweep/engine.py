@@ -440,7 +440,7 @@ def _gather_blocks(results: dict, grid: BlockGrid, mine: list[int], index: int, 
 
 def map_blocks(kernel: Callable, theta, e, amplitude, constants=(), *, chunk_size: int = 100_000, devices=None,
                progress=None, store: ChunkStore | None = None, memory_check: bool = True, label: str = "sweep",
-               fields: dict | None = None, on_block: Callable | None = None):
+               fields: dict | None = None, on_block: Callable | None = None, programs=None, program_name=None):
     """Return ``kernel`` evaluated on the grid ``theta x e x amplitude`` in blocks; ``(results, run)``.
 
     ``kernel(theta_row, e, amplitude_row, *constants)`` takes a 1-D ``theta`` row, a scalar ``e`` and
@@ -453,16 +453,21 @@ def map_blocks(kernel: Callable, theta, e, amplitude, constants=(), *, chunk_siz
     ``<name>_count`` for every boolean output not kept (e.g. ``recomputed_count``). ``on_block(c)``
     is called once block ``c`` is in ``results`` (loaded or computed; the arrays may be read then).
     Blocks are dealt out to ``devices`` (default all local devices) and, under ``jax.distributed``,
-    to the processes; ``store`` keeps completed blocks for resuming.
+    to the processes; ``store`` keeps completed blocks for resuming. ``programs``: a store of
+    exported programs (:class:`wedgejax.cli.cache.ProgramStore`, the command line's) from which the
+    kernel is loaded, by ``program_name``, instead of traced (a second call of a verb skips tracing
+    and lowering; its compilation is a hit of the persistent cache).
     """
     dtype = jnp.result_type(float)
     devices = tuple(jax.local_devices() if devices is None else devices)
     total = int(np.size(theta) * np.size(e) * np.size(amplitude))
     grid = BlockGrid(theta, e, amplitude, _effective_chunk(chunk_size, total))
     n_constants = len(constants)
-    shapes = jax.eval_shape(kernel, jax.ShapeDtypeStruct((grid.rows,), dtype), jax.ShapeDtypeStruct((), dtype),
-                            jax.ShapeDtypeStruct((grid.cols,), dtype),
-                            *[jax.ShapeDtypeStruct((), dtype)] * n_constants)
+    specs = [jax.ShapeDtypeStruct((grid.rows,), dtype), jax.ShapeDtypeStruct((), dtype),
+             jax.ShapeDtypeStruct((grid.cols,), dtype), *[jax.ShapeDtypeStruct((), dtype)] * n_constants]
+    if programs is not None and program_name is not None:
+        kernel = programs.jitted(program_name, kernel, specs)
+    shapes = jax.eval_shape(kernel, *specs)
     out_dtypes = {k: np.dtype(v.dtype) for k, v in shapes.items()}
     keep = dict(out_dtypes) if fields is None else {k: np.dtype(d) for k, d in fields.items()}
     missing = set(keep) - set(out_dtypes)

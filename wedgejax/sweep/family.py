@@ -266,7 +266,7 @@ def _uses_blocks(model, n, m, with_state, with_multipliers, coexistence, radius,
 def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0 * np.pi, g: float = STANDARD_GRAVITY,
           chunk_size: int = 100_000, multipliers: bool = False, state: bool | None = None, progress=None,
           out: str | os.PathLike | None = None, devices=None, parallel: str = "devices", resume: bool = True,
-          coexistence: bool = False, radius: bool = True, precision: str = "float64") -> Atlas:
+          coexistence: bool = False, radius: bool = True, precision: str = "float64", programs=None) -> Atlas:
     """Return the :class:`Atlas` of the (n, m) orbits of ``model`` on the grid ``theta x e x amplitude``.
 
     ``theta`` [rad], ``e`` and ``amplitude`` [rad for rotational/exact, m for linear/square] are each
@@ -308,6 +308,9 @@ def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0
     (``atlas.orbits``, ``atlas.stable_orbits``, int8; :func:`wedgejax.coexistence.count_stable`:
     every root of ``A(rho)``, both phase signs of period-one orbits); models rotational, linear,
     square.
+
+    ``programs``: a store of exported programs (the command line's
+    :class:`wedgejax.cli.cache.ProgramStore`): the block kernel is loaded from it instead of traced.
 
     Raises :class:`SweepError` for bad arguments, a grid whose results do not fit in memory, an
     unwritable or foreign ``out``.
@@ -374,7 +377,8 @@ def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0
                 fields["spectral_radius"] = radius_dtype
             results, run = map_blocks(_block_kernel(model, n, m, radius, precision), theta, e, amplitude,
                                       (omega, g), chunk_size=chunk, devices=devices, progress=progress, store=store,
-                                      label=label, fields=fields)
+                                      label=label, fields=fields, programs=programs,
+                                      program_name=("sweep-block", model, n, m, radius, precision))
             if not radius:  # nothing computed: a NaN view of the grid's shape, no memory
                 results["spectral_radius"] = np.broadcast_to(np.array(np.nan, radius_dtype), results["exists"].shape)
         else:
