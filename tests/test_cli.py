@@ -261,8 +261,8 @@ def test_sweep_through_the_program_store_equals_the_traced_sweep(tmp_path):
     from wedgejax.sweep import sweep
 
     theta, amplitude = np.deg2rad(np.linspace(5.0, 70.0, 7)), np.deg2rad(np.linspace(0.5, 20.0, 9))
-    direct = sweep("rotational", 2, 1, theta, 0.5, amplitude, state=False, progress=False)
-    first = sweep("rotational", 2, 1, theta, 0.5, amplitude, state=False, progress=False,
+    direct = sweep("rotational", 1, 1, theta, 0.5, amplitude, state=False, progress=False)
+    first = sweep("rotational", 1, 1, theta, 0.5, amplitude, state=False, progress=False,
                   programs=ProgramStore(tmp_path))
     assert first.run["mode"] == "blocks" and len(list(tmp_path.glob("jitted-*.jaxexport"))) == 1
     exported = jax.export.export
@@ -272,7 +272,7 @@ def test_sweep_through_the_program_store_equals_the_traced_sweep(tmp_path):
 
     jax.export.export = refuse
     try:
-        second = sweep("rotational", 2, 1, theta, 0.5, amplitude, state=False, progress=False,
+        second = sweep("rotational", 1, 1, theta, 0.5, amplitude, state=False, progress=False,
                        programs=ProgramStore(tmp_path))
     finally:
         jax.export.export = exported

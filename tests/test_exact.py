@@ -601,9 +601,11 @@ def plain_exact(n, m):
     return jax.jit(jax.vmap(one, in_axes=(0, None, 0)))
 
 
-def plain_grid(e, theta=FUSED_THETA, amplitude=FUSED_AMPLITUDE, n=1, m=1):
-    th, am = np.meshgrid(theta, amplitude, indexing="ij")
-    return {k: np.asarray(v).reshape(th.shape) for k, v in plain_exact(n, m)(th.ravel(), e, am.ravel()).items()}
+@functools.cache
+def plain_grid(e):
+    """The plain path on FUSED_THETA x FUSED_AMPLITUDE at this e (one compilation, shared by the tests)."""
+    th, am = np.meshgrid(FUSED_THETA, FUSED_AMPLITUDE, indexing="ij")
+    return {k: np.asarray(v).reshape(th.shape) for k, v in plain_exact(1, 1)(th.ravel(), e, am.ravel()).items()}
 
 
 def assert_same_as_plain(out, want, radius=True, where=""):
@@ -615,14 +617,17 @@ def assert_same_as_plain(out, want, radius=True, where=""):
         np.testing.assert_allclose(got, want["spectral_radius"], rtol=RADIUS_RTOL, err_msg=where)
 
 
-def test_fused_exact_kernel_equals_the_plain_path_point_for_point():
+def test_fused_exact_kernel_equals_the_plain_path_point_for_point_under_jit_and_vmap():
+    """The kernel, jitted and vmapped over e (one program for the four restitutions), against the plain path."""
     from wedgejax import kernels_exact as kex
 
     kernel = kex.atlas_kernel("exact", 1, 1, radius=True)
+    es = jnp.asarray(FUSED_E)
+    every = jax.jit(jax.vmap(kernel, in_axes=(None, 0, None, None, None)))(FUSED_THETA, es, FUSED_AMPLITUDE, TWO_PI, G)
     seen_reasons, seen_classes = set(), set()
-    for e in FUSED_E:
+    for i, e in enumerate(FUSED_E):
+        out = {k: v[i] for k, v in every.items()}
         want = plain_grid(e)
-        out = kernel(FUSED_THETA, e, FUSED_AMPLITUDE, TWO_PI, G)
         assert out["stability"].shape == (FUSED_THETA.size, FUSED_AMPLITUDE.size)
         assert_same_as_plain(out, want, where=f"e = {e}")
         assert not np.any(out["recomputed"])  # the seed is the orbit: Newton does not iterate here
@@ -631,7 +636,7 @@ def test_fused_exact_kernel_equals_the_plain_path_point_for_point():
     # The grid decides something: every class, and orbits missing for several reasons.
     assert seen_classes == {Stability.STABLE, Stability.MARGINAL, Stability.UNSTABLE, Stability.NONE}
     assert seen_reasons >= {Reason.OK, Reason.BELOW_MINIMUM_AMPLITUDE, ex.EDGE_OUT_OF_RANGE, Reason.NOT_LEAVING}
-    # Without the radius (another program: the roots skipped) the same classes and codes.
+    # Without the radius (another program: the roots skipped), called directly: the same classes and codes.
     bare = kex.atlas_kernel("exact", 1, 1, radius=False)(FUSED_THETA, 0.5, FUSED_AMPLITUDE, TWO_PI, G)
     assert "spectral_radius" not in bare
     assert_same_as_plain(bare, plain_grid(0.5), radius=False, where="radius=False")
@@ -643,36 +648,22 @@ def test_fused_exact_kernel_recomputes_newtons_points_with_the_plain_path(monkey
 
     monkeypatch.setattr(kex, "NEWTON_TOLERANCE", -1.0)  # no seed converges: every admissible point flagged
     kernel = kex.atlas_kernel.__wrapped__("exact", 1, 1, radius=True)  # a fresh kernel (the cache holds the usual one)
-    theta, amplitude = FUSED_THETA[::3], FUSED_AMPLITUDE[::2]
-    out = kernel(theta, 0.5, amplitude, TWO_PI, G)
-    want = plain_grid(0.5, theta, amplitude)
+    out = kernel(FUSED_THETA, 0.5, FUSED_AMPLITUDE, TWO_PI, G)
+    want = plain_grid(0.5)
     # Every orbit that exists was flagged (its seed's flight is admissible) and solved again.
     assert np.any(out["recomputed"]) and np.all(out["recomputed"][want["exists"]])
     assert_same_as_plain(out, want, where="recomputed")
 
 
-def test_fused_exact_kernel_under_jit_and_vmap():
-    from wedgejax import kernels_exact as kex
+def test_exact_sweep_uses_the_fused_kernel_in_blocks_and_equals_the_plain_path():
+    from wedgejax.sweep import sweep
 
-    kernel = kex.atlas_kernel("exact", 1, 1, radius=True)
-    theta, amplitude = FUSED_THETA[::2], FUSED_AMPLITUDE[::3]
-    es = jnp.asarray([0.5, 0.9])
-    both = jax.jit(jax.vmap(kernel, in_axes=(None, 0, None, None, None)))(theta, es, amplitude, TWO_PI, G)
-    for i, e in enumerate((0.5, 0.9)):
-        assert_same_as_plain({k: v[i] for k, v in both.items()}, plain_grid(e, theta, amplitude), where=f"vmap e = {e}")
-
-
-def test_exact_sweep_uses_the_fused_kernel_in_blocks_and_equals_the_plain_sweep(monkeypatch):
-    from wedgejax.sweep import family, sweep
-
-    theta, amplitude = np.array([10.0, 25.0, 40.0, 55.0]) * DEG, np.array([2.0, 8.0, 14.0, 22.0, 29.0]) * DEG
     es = np.array([0.5, 0.9])
-    fused = sweep("exact", 1, 1, theta, es, amplitude, state=False, progress=False)
+    fused = sweep("exact", 1, 1, FUSED_THETA, es, FUSED_AMPLITUDE, state=False, progress=False)
     assert fused.metadata.get("kernel") == "atlas-blocks"
-    monkeypatch.setattr(family, "FUSED_KERNEL", False)  # the plain path: analyse per point
-    plain = sweep("exact", 1, 1, theta, es, amplitude, state=False, progress=False)
-    assert plain.metadata.get("kernel") != "atlas-blocks" and plain.metadata["key"] != fused.metadata["key"]
-    for name in ("exists", "reason", "stability"):
-        np.testing.assert_array_equal(getattr(fused, name), getattr(plain, name), err_msg=name)
-    np.testing.assert_allclose(fused.spectral_radius, plain.spectral_radius, rtol=RADIUS_RTOL)
+    for j, e in enumerate(es):
+        want = plain_grid(float(e))
+        for name in ("exists", "reason", "stability"):
+            np.testing.assert_array_equal(getattr(fused, name)[:, j, :], want[name], err_msg=f"{name} e = {e}")
+        np.testing.assert_allclose(fused.spectral_radius[:, j, :], want["spectral_radius"], rtol=RADIUS_RTOL)
     assert np.any(fused.stable) and np.any(fused.exists & ~fused.stable)

@@ -33,10 +33,28 @@ def _plain_function(n, m):
     return jax.jit(jax.vmap(lambda t, e, a: analyse("rotational", n, m, t, e, a, OMEGA, G), in_axes=(0, None, 0)))
 
 
-def plain(n, m, theta, e, amplitude):
-    t, a = np.meshgrid(theta, amplitude, indexing="ij")
+@functools.cache
+def plain(n, m, e):
+    """The plain path on the grid THETA x AMPLITUDE (one compilation per orbit, one run per e, shared by the tests)."""
+    t, a = np.meshgrid(THETA, AMPLITUDE, indexing="ij")
     r = _plain_function(n, m)(t.ravel(), jnp.float64(e), a.ravel())
-    return {k: np.asarray(getattr(r, k)).reshape(t.shape) for k in ("exists", "reason", "stability", "spectral_radius")}
+    out = {k: np.asarray(getattr(r, k)).reshape(t.shape)
+           for k in ("exists", "reason", "stability", "spectral_radius")}
+    out["multipliers"] = np.asarray(r.multipliers).reshape(t.shape + (-1,))
+    return out
+
+
+@functools.cache
+def fused(n, m, e):
+    """The fused block kernel (with the radius) on the same grid."""
+    out = kernels_two.atlas_kernel("rotational", n, m, radius=True)(THETA, e, AMPLITUDE, OMEGA, G)
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+def assert_same_classes(out, ref, where=""):
+    for k in ("exists", "reason", "stability"):
+        np.testing.assert_array_equal(np.asarray(out[k]), ref[k].astype(np.asarray(out[k]).dtype),
+                                      err_msg=f"{k} {where}")
 
 
 def test_covers_only_the_period_two_families():
@@ -49,15 +67,14 @@ def test_covers_only_the_period_two_families():
 @pytest.mark.parametrize("n,m", [(2, 1), (3, 1)])
 @pytest.mark.parametrize("e", [0.5, 0.8, 1.0])
 def test_classes_equal_plain_path(n, m, e):
-    ref = plain(n, m, THETA, e, AMPLITUDE)
-    out = kernels_two.atlas_kernel("rotational", n, m, radius=True)(THETA, e, AMPLITUDE, OMEGA, G)
-    for k in ("exists", "reason", "stability"):
-        np.testing.assert_array_equal(np.asarray(out[k]), ref[k].astype(np.asarray(out[k]).dtype), err_msg=k)
+    ref, out = plain(n, m, e), fused(n, m, e)
+    assert out["stability"].shape == (THETA.size, AMPLITUDE.size)
+    assert_same_classes(out, ref)
     classes = set(np.unique(ref["stability"]))
     assert {Stability.UNSTABLE, Stability.NONE} <= classes  # not vacuous
     assert (Stability.MARGINAL if e == 1.0 else Stability.STABLE) in classes
     ex = ref["exists"]
-    got = np.asarray(out["spectral_radius"])
+    got = out["spectral_radius"]
     assert np.all(np.isnan(got[~ex]))
     # Same polynomial up to the rounding of two Jacobians; a double root (the whole theta = 45 deg
     # row at e = 1, 1/29 of the grid) is only sqrt(eps)-conditioned, hence the looser maximum.
@@ -65,33 +82,36 @@ def test_classes_equal_plain_path(n, m, e):
     assert np.quantile(rel, 0.95) < 1e-9 and np.max(rel) < 1e-6
 
 
-def test_sweep_block_mode_equals_the_plain_sweep(monkeypatch):
-    theta, amplitude = THETA[::2], AMPLITUDE[::3]
-    fused = sw.sweep("rotational", 2, 1, theta, 0.8, amplitude, state=False, progress=False)
-    assert fused.run.get("mode") == "blocks"
+def test_sweep_block_mode_equals_the_plain_path():
+    """The sweep (block mode: the kernel compiled ahead of time per block) against the plain path per point."""
+    atlas = sw.sweep("rotational", 2, 1, THETA, 0.8, AMPLITUDE, state=False, progress=False)
+    assert atlas.run.get("mode") == "blocks"
+    ref = plain(2, 1, 0.8)
+    for k in ("exists", "reason", "stability"):
+        np.testing.assert_array_equal(getattr(atlas, k)[:, 0, :], ref[k], err_msg=k)
+    np.testing.assert_allclose(atlas.spectral_radius[:, 0, :], ref["spectral_radius"], rtol=1e-6)
+
+
+def test_sweep_without_the_fused_kernels_is_the_plain_path(monkeypatch):
+    """With the fused kernels off the sweep runs the plain path (not the block mode)."""
     monkeypatch.setattr(sw.family, "FUSED_KERNEL", False)
     sw._point_function.cache_clear()
     try:
-        without = sw.sweep("rotational", 2, 1, theta, 0.8, amplitude, state=False, progress=False)
+        assert not sw.family._uses_blocks("rotational", 2, 1, False, False, False, True, "float64")
     finally:
         monkeypatch.undo()
         sw._point_function.cache_clear()
-    assert without.run.get("mode") != "blocks"
-    for k in ("exists", "reason", "stability"):
-        np.testing.assert_array_equal(getattr(fused, k), getattr(without, k), err_msg=k)
-    np.testing.assert_allclose(fused.spectral_radius, without.spectral_radius, rtol=1e-6)
+    assert sw.family._uses_blocks("rotational", 2, 1, False, False, False, True, "float64")
 
 
 def test_point_function_equals_plain_path_and_vmaps():
     point = kernels_two.point_function("rotational", 2, 1, radius=True)
-    t, a = np.meshgrid(THETA[::4], AMPLITUDE[::6], indexing="ij")
-    out = jax.jit(point)(t, 0.5, a, OMEGA, G)
-    ref = plain(2, 1, THETA[::4], 0.5, AMPLITUDE[::6])
-    for k in ("exists", "reason", "stability"):
-        np.testing.assert_array_equal(np.asarray(out[k]), ref[k].astype(np.asarray(out[k]).dtype), err_msg=k)
+    t, a = np.meshgrid(THETA, AMPLITUDE, indexing="ij")
+    assert_same_classes(jax.jit(point)(t, 0.5, a, OMEGA, G), plain(2, 1, 0.5), "point function")
     # vmap over the restitution: each row is the call at that e.
     rows = jax.vmap(lambda e: point(t[0], e, a[0], OMEGA, G)["stability"])(jnp.array([0.5, 0.8]))
-    np.testing.assert_array_equal(np.asarray(rows[1]), plain(2, 1, THETA[:1], 0.8, AMPLITUDE[::6])["stability"][0])
+    np.testing.assert_array_equal(np.asarray(rows[0]), plain(2, 1, 0.5)["stability"][0])
+    np.testing.assert_array_equal(np.asarray(rows[1]), plain(2, 1, 0.8)["stability"][0])
 
 
 def test_no_mixed_precision_kernel():
@@ -105,20 +125,15 @@ def test_right_angled_wedge_double_pair_is_marginal_on_both_paths():
     multipliers coincide (a structural double pair). At e = 1, where the pair is on the unit circle,
     the class must be MARGINAL on both paths (not the sign of a rounding-level discriminant), and
     UNSTABLE where it is real off the circle."""
-    theta, amplitude = np.array([45.0 * DEG]), np.linspace(0.5, 12.0, 24) * DEG
-    ref = plain(2, 1, theta, 1.0, amplitude)
-    t, a = np.meshgrid(theta, amplitude, indexing="ij")
-    mult = np.asarray(_plain_multipliers(t.ravel(), a.ravel()))[ref["exists"].ravel()]
+    row = int(np.argmin(np.abs(THETA - 45.0 * DEG)))
+    assert abs(THETA[row] - 45.0 * DEG) < 1e-12
+    ref = plain(2, 1, 1.0)
+    exists = ref["exists"][row]
+    mult = ref["multipliers"][row][exists]
     gaps = np.sort(np.abs(mult[:, :, None] - mult[:, None, :]).reshape(len(mult), -1), axis=1)[:, 4]
     assert np.all(gaps < 1e-6)  # after the 4 zeros of the diagonal: the two pairs coincide
     on_circle = np.all(np.abs(np.abs(mult) - 1.0) < 1e-6, axis=1)
     assert 3 <= on_circle.sum() < len(mult)  # both cases occur
-    stability = ref["stability"][ref["exists"]]
-    np.testing.assert_array_equal(stability, np.where(on_circle, Stability.MARGINAL, Stability.UNSTABLE))
-    out = kernels_two.atlas_kernel("rotational", 2, 1)(theta, 1.0, amplitude, OMEGA, G)
-    np.testing.assert_array_equal(np.asarray(out["stability"]), ref["stability"].astype(np.int8))
-
-
-@jax.jit
-def _plain_multipliers(t, a):
-    return jax.vmap(lambda t, a: analyse("rotational", 2, 1, t, 1.0, a, OMEGA, G).multipliers)(t, a)
+    np.testing.assert_array_equal(ref["stability"][row][exists],
+                                  np.where(on_circle, Stability.MARGINAL, Stability.UNSTABLE))
+    np.testing.assert_array_equal(fused(2, 1, 1.0)["stability"][row], ref["stability"][row].astype(np.int8))
