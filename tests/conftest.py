@@ -11,6 +11,35 @@ jax.config.update("jax_enable_x64", True)
 os.environ.setdefault("WEDGEJAX_NO_CACHE", "1")
 
 
+def _session_compilation_cache() -> None:
+    """One JAX persistent compilation cache for the test session: both xdist workers and every subprocess.
+
+    A program compiled by one process (a worker, or a ``wedgejax`` command a test runs) is loaded, not
+    compiled again, by the others: the same executable, so no result changes. The folder is made by
+    the first process that loads this file (pytest's controller, before it starts the workers, which
+    inherit the environment) and removed when that process ends. ``WEDGEJAX_TEST_NO_JAX_CACHE=1``
+    turns it off.
+    """
+    if os.environ.get("WEDGEJAX_TEST_NO_JAX_CACHE", "").strip() not in ("", "0"):
+        return
+    folder = os.environ.get("WEDGEJAX_TEST_JAX_CACHE")
+    if not folder:
+        import atexit
+        import shutil
+        import tempfile
+
+        folder = tempfile.mkdtemp(prefix="wedgejax-tests-jax-cache-")
+        os.environ["WEDGEJAX_TEST_JAX_CACHE"] = folder
+        atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", folder)  # the subprocesses'
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+    jax.config.update("jax_compilation_cache_dir", folder)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+
+
+_session_compilation_cache()
+
+
 def central_difference_jacobian(f, x, h=1e-6):
     """Return the central finite-difference Jacobian of ``f`` at ``x`` (NumPy, relative steps)."""
     x = np.asarray(x, dtype=float)
