@@ -636,10 +636,7 @@ def test_fused_exact_kernel_equals_the_plain_path_point_for_point_under_jit_and_
     # The grid decides something: every class, and orbits missing for several reasons.
     assert seen_classes == {Stability.STABLE, Stability.MARGINAL, Stability.UNSTABLE, Stability.NONE}
     assert seen_reasons >= {Reason.OK, Reason.BELOW_MINIMUM_AMPLITUDE, ex.EDGE_OUT_OF_RANGE, Reason.NOT_LEAVING}
-    # Without the radius (another program: the roots skipped), called directly: the same classes and codes.
-    bare = kex.atlas_kernel("exact", 1, 1, radius=False)(FUSED_THETA, 0.5, FUSED_AMPLITUDE, TWO_PI, G)
-    assert "spectral_radius" not in bare
-    assert_same_as_plain(bare, plain_grid(0.5), radius=False, where="radius=False")
+    # Without the radius (another program: the roots skipped): test_exact_sweep_uses_the_fused_kernel...
 
 
 def test_fused_exact_kernel_recomputes_newtons_points_with_the_plain_path(monkeypatch):
@@ -656,14 +653,16 @@ def test_fused_exact_kernel_recomputes_newtons_points_with_the_plain_path(monkey
 
 
 def test_exact_sweep_uses_the_fused_kernel_in_blocks_and_equals_the_plain_path():
+    """The sweep without the radius: the kernel's other program (the roots skipped), compiled ahead of
+    time per block, gives the plain path's existence, reasons and classes."""
     from wedgejax.sweep import sweep
 
     es = np.array([0.5, 0.9])
-    fused = sweep("exact", 1, 1, FUSED_THETA, es, FUSED_AMPLITUDE, state=False, progress=False)
+    fused = sweep("exact", 1, 1, FUSED_THETA, es, FUSED_AMPLITUDE, state=False, progress=False, radius=False)
     assert fused.metadata.get("kernel") == "atlas-blocks"
     for j, e in enumerate(es):
         want = plain_grid(float(e))
         for name in ("exists", "reason", "stability"):
             np.testing.assert_array_equal(getattr(fused, name)[:, j, :], want[name], err_msg=f"{name} e = {e}")
-        np.testing.assert_allclose(fused.spectral_radius[:, j, :], want["spectral_radius"], rtol=RADIUS_RTOL)
+    assert np.all(np.isnan(fused.spectral_radius))  # not computed
     assert np.any(fused.stable) and np.any(fused.exists & ~fused.stable)
