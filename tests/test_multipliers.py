@@ -99,9 +99,14 @@ def test_proposition_1():
         assert int(orbit_stability(ob.fixed_period_one(60 * DEG, 1.0, e=e)).stability) == Stability.UNSTABLE
 
 
+@jax.jit
+def _period_two_classes_jit(theta, taus):
+    return jax.vmap(lambda t: orbit_stability(ob.period_two_tau(theta, t, 1.0)).stability)(taus)
+
+
 def _period_two_classes(theta_deg, taus):
-    f = jax.vmap(lambda t: orbit_stability(ob.period_two_tau(theta_deg * DEG, t, 1.0)).stability)
-    return np.asarray(f(jnp.asarray(taus)))
+    # One compiled program for every theta (an eager vmap would trace and dispatch per call).
+    return np.asarray(_period_two_classes_jit(jnp.float64(theta_deg * DEG), jnp.asarray(taus)))
 
 
 def test_proposition_2_and_fig_4():
@@ -127,7 +132,7 @@ def test_every_period_two_orbit_is_unstable_near_26_degrees():
     assert_same_roots(mult, [1, 1j, -1j], atol=1e-12)
     # ...so the period-two orbits through tau_1 = 1 have a double -1 that splits onto the real axis.
     taus = np.concatenate([np.linspace(0.3, 0.999, 200), np.linspace(1.001, 3.0, 200)])
-    f = jax.vmap(lambda t: orbit_stability(ob.period_two_tau(theta, t, 1.0)))
+    f = jax.jit(jax.vmap(lambda t: orbit_stability(ob.period_two_tau(theta, t, 1.0))))
     res = f(jnp.asarray(taus))
     cls = np.asarray(res.stability)
     exists = cls != Stability.NONE
@@ -207,12 +212,17 @@ def test_square_cartoon_inherits_the_bouncing_ball(nm):
         assert int(orbit_stability(cartoon).stability) == int(orbit_stability(ball).stability)
 
 
+@jax.jit
+def _rotational_classes(theta, e, amps):
+    return jax.vmap(lambda a: orbit_stability(ob.rotational_orbit(1, 1, theta, e, a)).stability)(amps)
+
+
 def _stable_width_deg(theta_deg, e=0.0):
     """Total width [deg] of the amplitudes where the rotational (1,1) orbit is stable, on a log grid."""
     a_min = float(ob.rotational_minimum_amplitude(1, theta_deg * DEG, e))
     amps = a_min * (1.0 + np.logspace(-9, 0.5, 6000))
-    f = jax.jit(jax.vmap(lambda a: orbit_stability(ob.rotational_orbit(1, 1, theta_deg * DEG, e, a)).stability))
-    stable = np.asarray(f(amps)) == Stability.STABLE
+    # One compiled program for every theta and e (a closure over them would compile per call).
+    stable = np.asarray(_rotational_classes(jnp.float64(theta_deg * DEG), jnp.float64(e), amps)) == Stability.STABLE
     return float(np.sum(np.diff(amps)[stable[:-1]]) / DEG)
 
 
