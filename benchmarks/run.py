@@ -317,36 +317,45 @@ def section_gpu(args) -> dict:
 
 
 def section_cli_sweep(args) -> dict:
-    """``wedgejax sweep --no-state`` of the (1,1) family: points/s with the start-up cancelled (big minus small grid)."""
+    """``wedgejax sweep --no-state``: points/s with the start-up cancelled (a big minus a small grid)."""
     import subprocess
     import tempfile
 
-    small, big = (100, 1000) if args.quick else (300, 3000)
+    cases = [  # (what, family options, theta grid, A grid, small side, big side)
+        ("rotational (1,1), with the spectral radius (the default)", [], "1:89", "0.1:45", 300, 3000),
+        ("rotational (1,1), classes only, `--no-radius`", ["--no-radius"], "1:89", "0.1:45", 300, 3000),
+        ("rotational (2,1) (Fig. 11's family), with the spectral radius", ["--n", "2", "--m", "1"], "2:80",
+         "0.05:20", 100, 1000),
+    ]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         env = dict(os.environ, XDG_CACHE_HOME=os.path.join(tmp, "cache"))
+        env.pop("WEDGEJAX_NO_CACHE", None)
+        env.pop("WEDGEJAX_CACHE_DIR", None)
+        for c, (what, extra, theta, amplitude, small, big) in enumerate(cases):
+            if args.quick:
+                small, big = small // 3, big // 3
 
-        def call(side, extra, tag):
-            out = os.path.join(tmp, f"{tag}-{side}.npz")  # a fresh --out each run
-            cmd = ["wedgejax", "sweep", "--no-state", "--theta", f"1:89:{side}", "--e", "0.5", "--amplitude",
-                   f"0.1:45:{side}", "--out", out, "--quiet", "--no-resume", *extra]
-            t0 = time.perf_counter()
-            subprocess.run(cmd, check=True, env=env, capture_output=True)
-            return time.perf_counter() - t0
+            def call(side, tag, extra=extra, theta=theta, amplitude=amplitude):
+                out = os.path.join(tmp, f"{c}-{tag}-{side}.npz")  # a fresh --out each run
+                cmd = ["wedgejax", "sweep", "--no-state", "--theta", f"{theta}:{side}", "--e", "0.5",
+                       "--amplitude", f"{amplitude}:{side}", "--out", out, "--quiet", "--no-resume", *extra]
+                t0 = time.perf_counter()
+                subprocess.run(cmd, check=True, env=env, capture_output=True)
+                return time.perf_counter() - t0
 
-        for extra, what in (([], "with the spectral radius (the default)"),
-                            (["--no-radius"], "classes only, `--no-radius`")):
-            tag = "r" if not extra else "c"
-            call(small, extra, tag + "warm")  # fills the compilation cache: the timed calls are second calls
-            t_small = min(call(small, extra, f"{tag}s{i}") for i in range(2))
-            t_big = min(call(big, extra, f"{tag}b{i}") for i in range(2))
+            call(small, "warm-s")  # fill the compilation cache and the program store: the timed calls are
+            call(big, "warm-b")    # second calls, as a user's repeated command
+            t_small = min(call(small, f"s{i}") for i in range(2))
+            t_big = min(call(big, f"b{i}") for i in range(2))
             points = big * big - small * small
-            rows.append(row(f"`wedgejax sweep --no-state` {what}, {big}² minus {small}²", points, None,
+            rows.append(row(f"`wedgejax sweep --no-state`, {what}: {big}² minus {small}²", points, None,
                             t_big - t_small, wall_small_s=t_small, wall_big_s=t_big))
             print(_fmt(rows[-1]), flush=True)
-    notes = [f"Each command a fresh process with a warm compilation cache (`XDG_CACHE_HOME` in a temporary "
-             f"folder, filled by a first call); `{small}²` and `{big}²` points, best of two; the difference cancels "
-             "the start-up (import, loading the programs, writing the file's header)."]
+    notes = ["Each command a fresh process with a warm compilation cache and program store (`XDG_CACHE_HOME` in a "
+             "temporary folder, filled by a first call of each size); best of two; the difference of the two grids "
+             "cancels the start-up (importing JAX, loading the programs, writing the file's header). "
+             "`wall_small_s` in results.json is the whole second call of the small grid."]
     return {"rows": rows, "notes": notes}
 
 
