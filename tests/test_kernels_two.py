@@ -105,13 +105,12 @@ def test_sweep_without_the_fused_kernels_is_the_plain_path(monkeypatch):
 
 
 def test_point_function_equals_plain_path_and_vmaps():
+    """The per-point function, jitted and vmapped over the restitution (one program), against the plain path."""
     point = kernels_two.point_function("rotational", 2, 1, radius=True)
     t, a = np.meshgrid(THETA, AMPLITUDE, indexing="ij")
-    assert_same_classes(jax.jit(point)(t, 0.5, a, OMEGA, G), plain(2, 1, 0.5), "point function")
-    # vmap over the restitution: each row is the call at that e.
-    rows = jax.vmap(lambda e: point(t[0], e, a[0], OMEGA, G)["stability"])(jnp.array([0.5, 0.8]))
-    np.testing.assert_array_equal(np.asarray(rows[0]), plain(2, 1, 0.5)["stability"][0])
-    np.testing.assert_array_equal(np.asarray(rows[1]), plain(2, 1, 0.8)["stability"][0])
+    both = jax.jit(jax.vmap(lambda e: point(t, e, a, OMEGA, G)))(jnp.array([0.5, 0.8]))
+    for i, e in enumerate((0.5, 0.8)):
+        assert_same_classes({k: v[i] for k, v in both.items()}, plain(2, 1, e), f"point function, e = {e}")
 
 
 def test_no_mixed_precision_kernel():
