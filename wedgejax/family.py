@@ -17,8 +17,10 @@ Families (the ``--model`` names of the command line; :func:`wedgejax.registry.na
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 from jax import Array
 
@@ -73,7 +75,22 @@ def analyse(model: str, n: int, m: int, theta, e, amplitude, omega=TWO_PI, g=STA
 
     ``theta`` [rad], ``e`` [1], ``amplitude`` [rad for rotational/exact, m for linear/square/ball],
     ``omega`` [rad/s], ``g`` [m/s^2]; ``model, n, m`` static. See :class:`Analysis` for the fields.
+    Jitted inside (one compiled program per family and argument shape): a direct call, and
+    ``jax.grad`` of one, run compiled rather than operation by operation; under ``jax.jit``,
+    ``jax.vmap`` and ``jax.grad`` it is traced into the caller's program as before.
     """
+    if not isinstance(model, str):  # not a hashable name: traced as it is
+        return _analyse(model, n, m, theta, e, amplitude, omega, g)
+    warn_if_single()
+    return _analyse_jitted(model, n, m, theta, e, amplitude, omega, g)
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+def _analyse_jitted(model, n, m, theta, e, amplitude, omega, g) -> Analysis:
+    return _analyse(model, n, m, theta, e, amplitude, omega, g)
+
+
+def _analyse(model, n, m, theta, e, amplitude, omega, g) -> Analysis:
     orbit = orbit_of(model, n, m, theta, e, amplitude, omega, g)
     mult = orbit_stability(orbit)
     reason = jnp.where(
