@@ -104,6 +104,7 @@ def test_henon_period_two_orbit_beyond_the_flip():
 
 
 def test_delayed_logistic_neimark_sacker_at_r_2():
+    @jax.jit  # one program for every r (eager calls would trace the Newton solve each time)
     def analysis(r):
         model = logistic_map(r)
         orbit = fixed_point(model, jnp.asarray([0.4, 0.4]))
@@ -119,9 +120,10 @@ def test_delayed_logistic_neimark_sacker_at_r_2():
     def margin(r):
         return polynomial.neimark_sacker_margin(analysis(r)[1].polynomial)
 
+    step = jax.jit(lambda r: r - margin(r) / jax.grad(margin)(r))
     r = 1.8
     for _ in range(8):
-        r = r - float(margin(r)) / float(jax.grad(margin)(r))
+        r = float(step(r))
     assert abs(r - 2.0) < 1e-12
 
 
