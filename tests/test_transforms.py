@@ -37,6 +37,7 @@ def test_vmap_over_every_model(family):
 
 
 def test_grad_of_spectral_radius_matches_finite_differences():
+    @jax.jit  # grad through a jitted function; the three evaluations share one program
     def radius(amplitude):
         return orbit_stability(ob.rotational_orbit(1, 1, 30 * DEG, 0.5, amplitude)).spectral_radius
 
