@@ -336,7 +336,8 @@ class BlockGrid:
     """The grid ``theta x e x A`` cut into blocks of ``rows`` theta values x ``cols`` A values, one e each.
 
     ``rows * cols`` is at most the chunk size (at least one row): ``cols`` is the whole ``A`` axis when
-    it fits in a chunk, else the axis is cut into equal pieces of at most a chunk. Blocks are numbered
+    it fits in a chunk, else the axis is cut into equal pieces of at most a chunk; the ``theta`` axis is
+    cut into as few blocks as fit, of equal size (the last one padded by less than a block's count). Blocks are numbered
     with the ``theta`` block slowest, then ``e``, then the ``A`` piece, so the blocks of one ``theta``
     block are one contiguous slab of the C-ordered ``(N_theta, N_e, N_A)`` result.
     """
@@ -349,8 +350,11 @@ class BlockGrid:
         n_a = self.amplitude.size
         self.pieces = -(-n_a // chunk)  # A pieces per row
         self.cols = -(-n_a // self.pieces)
-        self.rows = min(max(1, chunk // self.cols), self.theta.size)
-        self.theta_blocks = -(-self.theta.size // self.rows)
+        rows = min(max(1, chunk // self.cols), self.theta.size)  # the most that fit in a chunk
+        self.theta_blocks = -(-self.theta.size // rows)
+        # Equal blocks: as many as the largest needs, but no longer than the axis requires, so
+        # the last block is not mostly padding (400 rows in chunks of 250 became 250 + 150 padded).
+        self.rows = -(-self.theta.size // self.theta_blocks)
         self.n_chunks = self.theta_blocks * self.e.size * self.pieces
 
     def index(self, c: int) -> tuple[int, int, int]:
