@@ -154,6 +154,34 @@ def _schur_cohn(p):
     return pairs
 
 
+def _quartic_class(c, e, exists, *, radius: bool):
+    """Return ``(class, spectral radius or None, finite)`` of ``lambda^4 + c1 lambda^3 + ... + c4`` (float64).
+
+    As :func:`wedgejax.multipliers.orbit_stability` for a period-one or period-two Jacobian: the
+    Schur-Cohn test for ``e < 1``, the reciprocal test at ``e = 1`` (``lambda^2 (z^2 + c1 z + c2 - 2)``,
+    with the double-pair rule of :func:`~wedgejax.polynomial.reciprocal_quartic_marginal`), NONE
+    where ``exists`` is False. With ``radius`` the largest root modulus
+    (:func:`~wedgejax.polynomial.spectral_radius_quartic`; NaN where the orbit is missing) and
+    ``finite`` whether it is finite; else ``finite`` is whether the coefficients are. Shared by the
+    period-two and the exact kernels (this module's own kernel carries float32 bounds instead).
+    """
+    c1, c2, c3, c4 = c
+    finite_poly = jnp.isfinite(c1) & jnp.isfinite(c2) & jnp.isfinite(c3) & jnp.isfinite(c4)
+    stable = finite_poly
+    for num, den in _schur_cohn([c4, c3, c2, c1, jnp.ones_like(c1)]):
+        stable = stable & (jnp.abs(num) < jnp.abs(den))
+    marginal = reciprocal_quartic_marginal(c1, c2)
+    cls = jnp.where(e == 1.0, jnp.where(marginal, Stability.MARGINAL, Stability.UNSTABLE),
+                    jnp.where(stable, Stability.STABLE, Stability.UNSTABLE))
+    cls = jnp.where(exists, cls, Stability.NONE).astype(jnp.int8)
+    if not radius:
+        return cls, None, finite_poly
+    # A harmless polynomial ((z - 1/2)^4) where the orbit or its Jacobian is missing.
+    safe = [jnp.where(exists, x, jnp.asarray(v, x.dtype)) for x, v in zip(c, (-2.0, 1.5, -0.5, 0.0625))]
+    rho = spectral_radius_quartic(*safe)
+    return cls, jnp.where(exists, rho, jnp.nan), jnp.isfinite(rho)
+
+
 # ----------------------------------------------------------------------------------------
 # The kernel on a block.
 # ----------------------------------------------------------------------------------------

@@ -34,12 +34,10 @@ import jax
 import jax.numpy as jnp
 
 from . import exact as ex
-from .kernels import _char_poly, _recompute, _schur_cohn, _stored
-from .multipliers import Stability
+from .kernels import _char_poly, _quartic_class, _recompute, _stored
 from .newton import wrap_angle
 from .orbits import rotational_orbit
 from .params import State
-from .polynomial import reciprocal_quartic_marginal, spectral_radius_quartic
 from .reasons import Reason
 
 # The tolerance of the plain path's Newton (exact.exact_orbit_from_seed's default).
@@ -149,26 +147,8 @@ def _classify(reason, a, e, *, radius):
             finite_jac = finite_jac & jnp.isfinite(x)
     exists_jac = finite_jac
     c = _stored(*_char_poly(a))  # read by the Schur-Cohn test, the e = 1 test and the roots
-    c1, c2, c3, c4 = c
-    finite_poly = jnp.isfinite(c1) & jnp.isfinite(c2) & jnp.isfinite(c3) & jnp.isfinite(c4)
-    stable = finite_poly
-    for num, den in _schur_cohn([c4, c3, c2, c1, jnp.ones_like(c1)]):
-        stable = stable & (jnp.abs(num) < jnp.abs(den))
-    # e = 1: lambda^4 + a lambda^3 + b lambda^2 + a lambda + 1 = lambda^2 (z^2 + a z + b - 2).
-    marginal = reciprocal_quartic_marginal(c1, c2)
-    cls = jnp.where(e == 1.0, jnp.where(marginal, Stability.MARGINAL, Stability.UNSTABLE),
-                    jnp.where(stable, Stability.STABLE, Stability.UNSTABLE))
-    cls = jnp.where(exists_jac, cls, Stability.NONE).astype(jnp.int8)
-    out = {}
-    if radius:
-        # The largest root modulus only (polynomial.spectral_radius_quartic, as wedgejax.kernels);
-        # a harmless polynomial ((z - 1/2)^4) where the orbit or its Jacobian is missing.
-        safe = [jnp.where(exists_jac, x, v) for x, v in zip(c, (-2.0, 1.5, -0.5, 0.0625))]
-        rho = spectral_radius_quartic(*safe)
-        out["spectral_radius"] = jnp.where(exists_jac, rho, jnp.nan)
-        finite_out = jnp.isfinite(rho)
-    else:
-        finite_out = finite_poly
+    cls, rho, finite_out = _quartic_class(c, e, exists_jac, radius=radius)
+    out = {} if rho is None else {"spectral_radius": rho}
     reason = jnp.where(orbit_exists & ~(finite_jac & finite_out), jnp.int32(Reason.NOT_FINITE), reason)
     out["exists"] = reason == Reason.OK
     out["reason"] = reason.astype(jnp.int8)

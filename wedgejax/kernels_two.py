@@ -35,10 +35,8 @@ import jax
 import jax.numpy as jnp
 
 from . import amplitude_curve as ac
-from .kernels import _char_poly, _schur_cohn, _stored
-from .multipliers import Stability
+from .kernels import _char_poly, _flight, _quartic_class, _stored
 from .orbits import _phase_mismatch, rotational_phases
-from .polynomial import reciprocal_quartic_marginal, spectral_radius_quartic
 from .reasons import Reason, first_reason
 from .steady import steady_state
 
@@ -156,16 +154,6 @@ def _rho(n, m, pb, c, square, amplitude, t):
 # ----------------------------------------------------------------------------------------
 
 
-def _flight(vr, vn, r, a2, g):
-    """Return ``(V_r^-, |V_n^-|, R', t)``: the flight (2), (5) to the other edge, as :func:`wedgejax.flight.fly`."""
-    b = (2.0 * vr + (a2 - 1.0) * vn) / (1.0 + a2)
-    vn_minus = jnp.sqrt(b**2 + 4.0 * g * r / (1.0 + a2))
-    vr_minus = vn - vr - vn_minus
-    time = (vn_minus + b) / g
-    r_next = r + (vr**2 - vr_minus**2 + a2 * (vn**2 - vn_minus**2)) / (2.0 * g)
-    return vr_minus, vn_minus, r_next, time
-
-
 def _impact(vr_minus, vn_minus, r, phase, alpha, e, amplitude, omega, sin_phi):
     """Return ``(V_r, V_n)`` after the rotated impact (63), ``mu`` of (64), as ``impact.rotational_impact``."""
     mu = amplitude * (jnp.sin(phase) - sin_phi)
@@ -241,26 +229,9 @@ def _point(n, m, theta, e, amplitude, omega, g, rho, found, above, *, radius):
 
     c = _char_poly(a)
     if radius:
-        c = _stored(*c)
-    c1, c2, c3, c4 = c
-    finite_poly = jnp.isfinite(c1) & jnp.isfinite(c2) & jnp.isfinite(c3) & jnp.isfinite(c4)
-    stable = finite_poly
-    for num, den in _schur_cohn([c4, c3, c2, c1, jnp.ones_like(c1)]):
-        stable = stable & (jnp.abs(num) < jnp.abs(den))
-    marginal = reciprocal_quartic_marginal(c1, c2)
-    cls = jnp.where(e == 1.0, jnp.where(marginal, Stability.MARGINAL, Stability.UNSTABLE),
-                    jnp.where(stable, Stability.STABLE, Stability.UNSTABLE))
-    cls = jnp.where(exists_jac, cls, Stability.NONE).astype(jnp.int8)
-
-    out = {}
-    if radius:
-        # The largest root modulus only; a harmless polynomial ((z - 1/2)^4) where the orbit is missing.
-        safe = [jnp.where(exists_jac, x, jnp.asarray(v, x.dtype)) for x, v in zip(c, (-2.0, 1.5, -0.5, 0.0625))]
-        rad = spectral_radius_quartic(*safe)
-        finite_out = jnp.isfinite(rad)
-        out["spectral_radius"] = jnp.where(exists_jac, rad, jnp.nan).astype(jnp.float64)
-    else:
-        finite_out = finite_poly
+        c = _stored(*c)  # read by the class tests and the radius
+    cls, rad, finite_out = _quartic_class(c, e, exists_jac, radius=radius)
+    out = {} if rad is None else {"spectral_radius": rad.astype(jnp.float64)}
     reason = jnp.where(orbit_exists & ~(finite_jac & finite_out), jnp.int32(Reason.NOT_FINITE), orbit_reason)
     code = _stored((cls.astype(jnp.int32) + 8 * reason).astype(jnp.int8))[0]
     reason = code >> 3
