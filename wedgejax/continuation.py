@@ -39,7 +39,6 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import jax.numpy as jnp
 import numpy as np
 
 from .boundary import (
@@ -51,7 +50,7 @@ from .boundary import (
     PARAMETERS,
     TWO_PI,
     Frame,
-    critical_pair,
+    _critical_q,
     differentiate,
     evaluate,
     make_point,
@@ -482,7 +481,7 @@ def trace_plane(model: str, n: int, m: int, *, x: str = "theta", x_range=(0.1, 1
             hj = codim[hits, 4].astype(int)
             xs, _ = _locate_codim2(model, n, m, frame, hp, hq, hk, hj)
             _, _, _, mult = evaluate(model, n, m, frame, xs)
-            qs = np.asarray(critical_pair(jnp.asarray(mult))[0])
+            qs = _critical_q(mult)  # on the host: JAX's eager ops would compile for every new shape
             for r, c in enumerate(hits):
                 kind = _codim2_type(kk[c], int(hj[r]), float(qs[r]))
                 ends[c] = xs[r]
