@@ -35,6 +35,8 @@ ALLOWED = {
     ("sweep", "--timeout"): "seconds to wait for other processes: only with a cluster",
     ("sweep", "--no-resume"): "changes the work done, not the result: an atlas resumed or recomputed is identical "
                               "(tests/test_sweep.py checks resume)",
+    ("figures", "--jobs"): "changes the work done, not the result: tests/test_figures.py checks that the files of "
+                           "--jobs 2 equal those of one process (its other case here: 0 is refused)",
 }
 # Verbs registered by modules whose owners add their cases here (the test still requires that
 # their parsers exist and build).
@@ -203,6 +205,7 @@ CASES = {
         "--out": [(["--out", "{out}/sub"], None)],
         "--format": [(["--format", "svg"], None), (["--format", "gif"], REFUSED)],
         "--list": [(["--list"], None)],
+        "--jobs": [(["--jobs", "0"], REFUSED), (["--jobs", "two"], REFUSED)],
     }),
 }
 
@@ -322,6 +325,8 @@ def install_recorders(monkeypatch) -> list:
     for module in (wedgejax.figures, wedgejax.figures.cli):
         monkeypatch.setattr(module, "available", lambda: ["fake", "fake2"])
         monkeypatch.setattr(module, "load", lambda name: modules[f"wedgejax.figures.{name}"])
+    # The fake figures exist in this process only: no worker processes (--jobs 1 by default).
+    monkeypatch.setattr(wedgejax.figures.cli, "default_jobs", lambda count: 1)
     return calls
 
 

@@ -30,7 +30,7 @@ STABLE, MARGINAL, UNSTABLE, NONE = 0, 1, 2, 3
 @pytest.fixture(scope="module")
 def made(tmp_path_factory):
     out = tmp_path_factory.mktemp("figures")
-    assert main(["figures", "--quick", "--out", str(out), *OWN]) == 0
+    assert main(["figures", "--quick", "--jobs", "1", "--out", str(out), *OWN]) == 0
     return out
 
 
@@ -49,6 +49,16 @@ def test_every_figure_builds_headless(made):
         assert png.stat().st_size > 10_000, name
         json.loads((made / f"{name}.json").read_text())
     assert (made / "table1.md").read_text().startswith("# Table I")
+
+
+def test_worker_processes_write_the_files_of_one_process(made, tmp_path, capfd):
+    """``--jobs 2``: two spawned workers make the figures; every data file equals the in-process run's."""
+    assert main(["figures", "--quick", "--jobs", "2", "--out", str(tmp_path), "fig4", "table1"]) == 0
+    err = capfd.readouterr().err
+    assert "2 worker processes" in err and "table1: done in" in err and "fig4: done in" in err
+    for name in ("fig4.json", "table1.json", "table1.md"):
+        assert (tmp_path / name).read_bytes() == (made / name).read_bytes(), name
+    assert (tmp_path / "fig4.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_other_formats(tmp_path):
@@ -238,7 +248,7 @@ def test_simulation_figures_build_and_back_the_papers_claims(tmp_path):
 
     import wedgejax
 
-    assert main(["figures", "--quick", "--out", str(tmp_path), "basins", "lyapunov"]) == 0
+    assert main(["figures", "--quick", "--jobs", "1", "--out", str(tmp_path), "basins", "lyapunov"]) == 0
     for name in ("basins", "lyapunov"):
         assert (tmp_path / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     comparison = json.loads((tmp_path / "basins.json").read_text())["comparison"]

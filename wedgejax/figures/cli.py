@@ -6,6 +6,7 @@ the figure modules; a figure's module is imported when it is made.
 
 from __future__ import annotations
 
+import os
 import pathlib
 import sys
 import time
@@ -15,6 +16,20 @@ from wedgejax.sweep.progress import bar
 from . import FIGURES, _common, available, load
 
 FORMATS = ("png", "pdf", "svg")
+# Seconds of each figure at full resolution on the 2-core machine of figures/README.md (Timings): the
+# workers of ``--jobs`` take the longest first, so that no long figure starts last.
+COST = {"fig8": 64, "fig7": 61, "coexistence": 36, "basins": 34, "fig11": 20, "lyapunov": 13, "exact": 12,
+        "band43": 7, "fig3": 4, "cascade": 4, "fig4": 3, "table1": 1}
+MAX_DEFAULT_JOBS = 4
+
+
+def default_jobs(count: int) -> int:
+    """Return the worker processes for ``count`` figures: the CPUs this process may use, at most 4 and ``count``."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cpus = os.cpu_count() or 1
+    return max(1, min(cpus, MAX_DEFAULT_JOBS, count))
 
 
 def timing_table(rows, total: float, mode: str) -> str:
@@ -25,13 +40,16 @@ def timing_table(rows, total: float, mode: str) -> str:
     return "\n".join(lines)
 
 
-def run(names, out: str, quick: bool, fmt: str, stream=None) -> list[pathlib.Path]:
+def run(names, out: str, quick: bool, fmt: str, stream=None, jobs: int = 1) -> list[pathlib.Path]:
     """Make the figures ``names`` (all offered ones if empty) into ``out``; return the files written.
 
     Progress goes to ``stream`` (stderr): one line before and after each figure, the progress lines
     of the slow figures in between (:class:`wedgejax.figures._common.Steps`), and at the end a
     table of the seconds each figure took (:func:`timing_table`). Raises :class:`wedgejax.cli.UserError` for a
     name that is not offered, an unknown format, or an output folder that cannot be made.
+
+    ``jobs > 1`` makes the figures in that many worker processes (:func:`_run_parallel`); the
+    figures are independent, so each one's files are those of the serial run.
     """
     from wedgejax.cli import UserError
 
@@ -53,29 +71,86 @@ def run(names, out: str, quick: bool, fmt: str, stream=None) -> list[pathlib.Pat
     if not out_dir.is_dir():
         raise UserError(f"--out {str(out_dir)!r} is not a folder")
 
-    written: list[pathlib.Path] = []
-    timings = []
     start = time.perf_counter()
     mode = "quick" if quick else "full resolution"
-    previous, _common.STREAM = _common.STREAM, stream  # the figures' own progress lines (_common.Steps)
-    try:
-        for i, name in enumerate(names):
-            module = load(name)
-            print(f"{bar(i, len(names))} {name}: {module.TITLE} ({mode}) ...", file=stream, flush=True)
-            t0 = time.perf_counter()
-            paths = module.make(out_dir, quick, fmt)
-            seconds = time.perf_counter() - t0
-            written.extend(paths)
-            timings.append((name, seconds, len(paths)))
-            shown = ", ".join(str(p) for p in paths)
-            print(f"{bar(i + 1, len(names))} {name}: done in {seconds:.1f} s -> {shown}", file=stream, flush=True)
-    finally:
-        _common.STREAM = previous
+    jobs = max(1, min(int(jobs), len(names)))
+    if jobs > 1:
+        made = _run_parallel(names, out_dir, quick, fmt, stream, jobs)
+    else:
+        made = {}
+        previous, _common.STREAM = _common.STREAM, stream  # the figures' own progress lines (_common.Steps)
+        try:
+            for i, name in enumerate(names):
+                module = load(name)
+                print(f"{bar(i, len(names))} {name}: {module.TITLE} ({mode}) ...", file=stream, flush=True)
+                made[name] = _make(name, out_dir, quick, fmt)
+                _report_done(name, *made[name], i + 1, len(names), stream)
+        finally:
+            _common.STREAM = previous
+    written = [p for name in names for p in made[name][0]]
+    timings = [(name, made[name][1], len(made[name][0])) for name in names]
     total = time.perf_counter() - start
-    print(f"wedgejax figures: {len(names)} figure(s), {len(written)} file(s) in {out_dir} ({total:.1f} s)",
+    workers = f", {jobs} processes" if jobs > 1 else ""
+    print(f"wedgejax figures: {len(names)} figure(s), {len(written)} file(s) in {out_dir} ({total:.1f} s{workers})",
           file=stream, flush=True)
     print(timing_table(timings, total, mode), file=stream, flush=True)
     return written
+
+
+def _make(name: str, out_dir: pathlib.Path, quick: bool, fmt: str):
+    """Return ``(paths, seconds)``: figure ``name`` made into ``out_dir``."""
+    t0 = time.perf_counter()
+    paths = load(name).make(out_dir, quick, fmt)
+    return paths, time.perf_counter() - t0
+
+
+def _report_done(name, paths, seconds, done, total, stream) -> None:
+    shown = ", ".join(str(p) for p in paths)
+    print(f"{bar(done, total)} {name}: done in {seconds:.1f} s -> {shown}", file=stream, flush=True)
+
+
+def _worker_start() -> None:
+    """Prepare a worker process as the command line prepares itself (float64, compiler flags, the cache)."""
+    from wedgejax.cli.app import _prepare_jax
+
+    _prepare_jax()
+
+
+def _worker_make(name: str, out_dir: pathlib.Path, quick: bool, fmt: str):
+    """Make figure ``name`` in a worker process; its progress lines go to the worker's stderr."""
+    mode = "quick" if quick else "full resolution"
+    print(f"    {name}: {load(name).TITLE} ({mode}) ...", file=sys.stderr, flush=True)
+    return _make(name, out_dir, quick, fmt)
+
+
+def _run_parallel(names, out_dir: pathlib.Path, quick: bool, fmt: str, stream, jobs: int) -> dict:
+    """Return ``{name: (paths, seconds)}``, the figures made by ``jobs`` worker processes, longest first.
+
+    Workers are started fresh (``spawn``: JAX cannot be forked once started) and prepared as the
+    command line is (:func:`_worker_start`); they share the cache folder, so a program one of them
+    compiled is loaded by the others. A GPU is shared by the workers: each allocates its memory as
+    it needs it (``XLA_PYTHON_CLIENT_PREALLOCATE=false`` unless set) instead of taking 75 % of it.
+    """
+    import concurrent.futures as cf
+    import multiprocessing
+
+    os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")  # inherited by the workers
+    order = sorted(names, key=lambda n: -COST.get(n, 10))
+    print(f"wedgejax figures: {len(names)} figure(s) in {jobs} worker processes (--jobs 1: one process)",
+          file=stream, flush=True)
+    made = {}
+    pool = cf.ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"), initializer=_worker_start)
+    try:
+        futures = {pool.submit(_worker_make, name, out_dir, quick, fmt): name for name in order}
+        for future in cf.as_completed(futures):
+            name = futures[future]
+            made[name] = future.result()
+            _report_done(name, *made[name], len(made), len(names), stream)
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
+    return made
 
 
 def _handler(args) -> int:
@@ -83,8 +158,22 @@ def _handler(args) -> int:
         for name in available():
             print(f"{name:10s} {load(name).TITLE}")
         return 0
-    run(args.names, args.out, args.quick, args.format)
+    names = list(dict.fromkeys(args.names)) or available()
+    jobs = default_jobs(len(names)) if args.jobs is None else args.jobs
+    run(names, args.out, args.quick, args.format, jobs=jobs)
     return 0
+
+
+def _jobs(text: str) -> int:
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"--jobs must be a whole number >= 1, got {text!r}")
+    return value
 
 
 def register(subparsers) -> None:
@@ -101,4 +190,7 @@ def register(subparsers) -> None:
     p.add_argument("--out", default="figures", help="output folder (default: ./figures)")
     p.add_argument("--format", default="png", help="image format: png (default), pdf or svg")
     p.add_argument("--list", action="store_true", help="list the figure names and titles, make nothing")
+    p.add_argument("--jobs", type=_jobs, default=None, metavar="N",
+                   help=f"make the figures in N worker processes (default: the CPUs, at most {MAX_DEFAULT_JOBS}; "
+                   "1: in this process)")
     p.set_defaults(func=_handler)
