@@ -61,9 +61,10 @@ STATE_AUTO_LIMIT = 10_000_000
 # Use wedgejax.kernels.point_function where it covers the orbit and neither the state nor the
 # multipliers are kept (False: always the plain analyse path).
 FUSED_KERNEL = True
-# Block mode: where wedgejax.kernels.atlas_kernel covers the orbit and neither the state, the
-# multipliers nor the coexistence counts are kept, sweep theta rows x the A axis with it
-# (wedgejax.sweep.map_blocks: per-theta work once per row) instead of point by point.
+# Block mode: where wedgejax.kernels.atlas_kernel covers the orbit and neither the state nor the
+# multipliers are kept, sweep theta rows x the A axis with it (wedgejax.sweep.map_blocks: per-theta
+# work once per row) instead of point by point; coexistence counts likewise, with the point function
+# vmapped over each row (its tabulation of A(rho) once per (theta, e)).
 BLOCK_MODE = True
 PRECISIONS = ("float64", "mixed")
 
@@ -258,9 +259,27 @@ def sweep_key(model, n, m, theta, e, amplitude, omega, g, chunk_size, with_state
 def _uses_blocks(model, n, m, with_state, with_multipliers, coexistence, radius, precision,
                  parallel: str = "devices") -> bool:
     """Return True where the sweep runs in block mode (see :data:`BLOCK_MODE`)."""
-    if with_state or with_multipliers or coexistence or parallel != "devices":
+    if with_state or with_multipliers or parallel != "devices":
         return False
+    if coexistence:  # every family, in float64 (the counts have no mixed-precision form)
+        return BLOCK_MODE and precision == "float64"
     return _block_kernel(model, n, m, radius, precision) is not None
+
+
+@functools.cache
+def _coexistence_block_kernel(model: str, n: int, m: int, radius: bool) -> Callable:
+    """Return the block kernel of a coexistence sweep: the point function on a ``theta`` row x an ``A`` row.
+
+    :func:`wedgejax.coexistence.count_stable` tabulates ``A(rho)`` for each ``(theta, e)``: the
+    tabulation does not depend on the amplitude, and under a ``vmap`` over the ``A`` row with
+    ``theta`` and ``e`` unbatched JAX computes it once per row instead of once per point (4.7 times
+    faster on the (2, 1) orbit in Fig. 11's window, the same counts). The same outputs as the
+    per-point path (:func:`_point_function` with ``coexistence``), in the block interface of
+    :func:`wedgejax.kernels.atlas_kernel`.
+    """
+    point = _point_function(model, n, m, False, False, True, radius)
+    row = jax.vmap(point, in_axes=(None, None, 0, None, None))
+    return jax.jit(jax.vmap(row, in_axes=(0, None, None, None, None)))
 
 
 def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0 * np.pi, g: float = STANDARD_GRAVITY,
@@ -294,11 +313,11 @@ def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0
     ``radius=False``: skip the spectral radius (NaN in the atlas; the classes are the same), many
     times faster where :mod:`wedgejax.kernels` covers the orbit.
 
-    Block mode: where :func:`wedgejax.kernels.atlas_kernel` covers the orbit and neither the state,
-    the multipliers nor the coexistence counts are kept (and ``parallel="devices"``), the grid is
-    swept as blocks of ``theta`` rows x the ``A`` axis (:func:`~wedgejax.sweep.engine.map_blocks`),
-    the per-``theta`` work done once per row; the same classes, reasons and existence as the
-    per-point path, the radius to rounding. ``precision``: ``"float64"``, or ``"mixed"`` (block mode
+    Block mode: where :func:`wedgejax.kernels.atlas_kernel` covers the orbit and neither the state
+    nor the multipliers are kept (and ``parallel="devices"``), the grid is swept as blocks of
+    ``theta`` rows x the ``A`` axis (:func:`~wedgejax.sweep.engine.map_blocks`), the per-``theta``
+    work done once per row; the same classes, reasons and existence as the per-point path, the
+    radius to rounding. Coexistence counts are swept in blocks too (float64), every family. ``precision``: ``"float64"``, or ``"mixed"`` (block mode
     only: the kernel in float32, every point near a decision recomputed in float64, so the verdict
     is float64's; the spectral radius is kept in float32, ``metadata["dtypes"]``). With
     ``"mixed"`` and ``state=None`` the state is not kept; asking for it, the multipliers or the
@@ -375,10 +394,14 @@ def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0
             fields = {"exists": np.bool_, "reason": np.int8, "stability": np.int8}
             if radius:
                 fields["spectral_radius"] = radius_dtype
-            results, run = map_blocks(_block_kernel(model, n, m, radius, precision), theta, e, amplitude,
-                                      (omega, g), chunk_size=chunk, devices=devices, progress=progress, store=store,
-                                      label=label, fields=fields, programs=programs,
-                                      program_name=("sweep-block", model, n, m, radius, precision))
+            if coexistence:
+                fields.update(orbits=np.int8, stable_orbits=np.int8)
+                kernel, name = _coexistence_block_kernel(model, n, m, radius), "sweep-block-coexistence"
+            else:
+                kernel, name = _block_kernel(model, n, m, radius, precision), "sweep-block"
+            results, run = map_blocks(kernel, theta, e, amplitude, (omega, g), chunk_size=chunk, devices=devices,
+                                      progress=progress, store=store, label=label, fields=fields, programs=programs,
+                                      program_name=(name, model, n, m, radius, precision))
             if not radius:  # nothing computed: a NaN view of the grid's shape, no memory
                 results["spectral_radius"] = np.broadcast_to(np.array(np.nan, radius_dtype), results["exists"].shape)
         else:
