@@ -176,6 +176,7 @@ def test_linear_counts_equal_newton_from_many_seeds_at_the_shared_drive(n, m, th
 def test_sweep_coexistence_arrays_equal_the_point_function_and_survive_save_load(tmp_path, capsys):
     """``wedgejax sweep --coexistence`` writes the counts; they equal the point function's; save/load keeps them."""
     from wedgejax.cli import main
+    from wedgejax.sweep import family as sweep_family
     from wedgejax.sweep import load, load_atlas, save_atlas, sweep, sweep_key
 
     out = tmp_path / "atlas.npz"
@@ -193,6 +194,16 @@ def test_sweep_coexistence_arrays_equal_the_point_function_and_survive_save_load
     np.testing.assert_array_equal(atlas.stable_orbits.ravel(), stable)
     assert count.max() >= 2 and stable.max() == 1
     assert np.all(atlas.stable_orbits[atlas.stable] >= 1)  # the default orbit is one of them
+    # The file was swept in blocks (the tabulation of A(rho) once per theta row); point by point
+    # (map_grid, every coordinate batched) gives every array the same.
+    assert atlas.metadata["kernel"] == "atlas-blocks"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(sweep_family, "BLOCK_MODE", False)
+        points = sweep("rotational", 2, 1, theta, e, amp, coexistence=True, progress=False, state=False)
+    assert "kernel" not in points.metadata or points.metadata["kernel"] != "atlas-blocks"
+    for name in ("exists", "reason", "stability", "orbits", "stable_orbits"):
+        np.testing.assert_array_equal(getattr(points, name), getattr(atlas, name), err_msg=name)
+    np.testing.assert_allclose(points.spectral_radius, atlas.spectral_radius, rtol=1e-12)
     f = load(out)
     np.testing.assert_array_equal(f["orbits"], atlas.orbits)
     np.testing.assert_array_equal(f["stable_orbits"], atlas.stable_orbits)
