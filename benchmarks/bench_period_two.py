@@ -3,6 +3,7 @@
     python benchmarks/bench_period_two.py           # 400 x 400 points
     python benchmarks/bench_period_two.py --quick   # 150 x 150
     python benchmarks/run.py --only period_two      # the same, into results.json and README.md
+    python benchmarks/run.py --only coexistence     # the coexistence counts: rows against points
 
 The plain path is ``wedgejax.sweep.sweep`` with the fused kernels off (``sweep.family.FUSED_KERNEL =
 False``): ``analyse`` per point (the 1/A(rho) tabulation and the full Newton solve per point,
@@ -78,6 +79,39 @@ def section_period_two(args) -> dict:
              "the fused kernel is the two-impact map over scalars, four `jvp` columns and the Schur-Cohn class."]
     return {"rows": rows, "agreement": agreement, "notes": notes,
             "grid": f"{side} x {side} (theta 2-80 deg x A 0.05-20 deg), e = {E}, blocks of {CHUNK} points"}
+
+
+def section_coexistence(args) -> dict:
+    """Coexistence counts of the (2, 1) orbits in Fig. 11's window, e = 0.5: block mode against point by point."""
+    nt, na = (27, 23) if args.quick else (131, 111)
+    theta, amplitude = np.linspace(40.0, 46.5, nt) * DEG, np.linspace(3.5, 9.0, na) * DEG
+    n = nt * na
+
+    def counts():
+        return sw.sweep("rotational", 2, 1, theta, E, amplitude, state=False, progress=False, coexistence=True)
+
+    rows = []
+    blocks, first, warm, cpu = timed(counts)
+    rows.append(row("`sweep(coexistence=True)` in blocks: A(rho) tabulated once per theta row", n, first, warm, cpu))
+    print(_fmt(rows[-1]), flush=True)
+    sw.family.BLOCK_MODE = False
+    try:
+        points, first, warm, cpu = timed(counts, repeats=1)
+    finally:
+        sw.family.BLOCK_MODE = True
+    rows.append(row("previous: point by point (`map_grid`, A(rho) tabulated at every point)", n, first, warm, cpu))
+    print(_fmt(rows[-1]), flush=True)
+    for r in rows:
+        r["vs_previous"] = r["points_per_s"] / rows[-1]["points_per_s"]
+    agreement = {f"blocks vs points, differing {name}": int(np.sum(np.asarray(getattr(blocks, name))
+                                                                  != np.asarray(getattr(points, name))))
+                 for name in ("orbits", "stable_orbits", "stability", "reason")}
+    print(agreement, flush=True)
+    notes = ["The counts tabulate A(rho) over each piece next to its pole, which depends on (theta, e) only; "
+             "`vmap` over an A row with theta and e unbatched computes that once per row. Warm times: best of "
+             "three (blocks), one run (points)."]
+    return {"rows": rows, "agreement": agreement, "notes": notes,
+            "grid": f"{nt} x {na} (theta 40-46.5 deg x A 3.5-9 deg, the coexistence figure's grid), e = {E}"}
 
 
 def main() -> None:

@@ -372,11 +372,13 @@ def _section(module: str, name: str):
 
 BENCHMARKS = {"kernel": section_kernel, "counts": section_counts, "cli_sweep": section_cli_sweep,
               "period_two": _section("bench_period_two", "section_period_two"),
+              "coexistence": _section("bench_period_two", "section_coexistence"),
               "exact": _section("bench_exact", "section_exact"),
               "boundaries": _section("bench_boundaries_bulk", "section_boundaries"),
               "compilation": _section("bench_compile", "section_compilation"),
               "gpu": section_gpu}
 TITLES = {"cli_sweep": "Command-line sweep, rotational (1,1)", "period_two": "Period-two (2,1) atlas",
+          "coexistence": "Coexistence counts, rotational (2,1)",
           "exact": "Exact-model atlas", "boundaries": "Typed boundaries in bulk",
           "compilation": "Compilation: XLA's default and classic CPU emitters"}
 
