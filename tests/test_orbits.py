@@ -216,3 +216,34 @@ def test_rho_solve_keeps_the_orbit_identity():
     ratio = np.asarray(orbits.flight_times[:, 0] / orbits.flight_times[:, 1])[exists]
     np.testing.assert_allclose(ratio, 1 / 5, rtol=1e-6)
     assert set(np.asarray(orbits.reason)[~exists]) <= {Reason.NO_SOLUTION, Reason.BELOW_MINIMUM_AMPLITUDE}
+
+
+def test_square_rotational_family_is_the_rho_one_orbit_of_fig_8():
+    """``square-rotational``: the rotational wedge at 45 deg with rho = 1 (38), whatever theta is asked.
+
+    Its orbits are fixed points of their maps; where the general rotational family's solve of (52)
+    at 45 deg lands on the rho = 1 orbit too (equal flight times), both give the same class; for
+    (3, 1) that solve finds another orbit (rho = 3, docs), the family keeps rho = 1.
+    """
+    from wedgejax import registry
+    from wedgejax.cli import main
+    from wedgejax.family import analyse
+
+    family = registry.get("square-rotational")
+    assert "square-rotational" in registry.names() and family.amplitude_unit == "rad" and not family.uses_theta
+    assert main(["orbit", "--model", "square-rotational", "--theta", "30", "--n", "2", "--m", "1"]) == 2  # refused
+    same = 0
+    for n, m, e, amp in [(2, 1, 0.8, 10 * DEG), (4, 2, 0.8, 4 * DEG), (3, 1, 0.8, 10 * DEG)]:
+        orbit = family.orbit(n, m, 0.3, e, amp)  # theta = 0.3 rad is ignored
+        assert float(orbit.params.theta) == pytest.approx(np.pi / 4, abs=1e-15)
+        assert_fixed(orbit)
+        times = np.asarray(orbit.flight_times)
+        assert times[0] == pytest.approx(np.asarray(ob.square_orbit(n, m, e, amp, model="rotational").flight_times)[0])
+        general = analyse("rotational", n, m, np.pi / 4, e, amp)
+        mine = analyse("square-rotational", n, m, 1.0, e, amp)
+        if np.allclose(np.asarray(general.flight_times), times, rtol=1e-9):
+            assert int(general.stability) == int(mine.stability)
+            same += 1
+        else:
+            assert (n, m) == (3, 1)
+    assert same >= 2

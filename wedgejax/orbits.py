@@ -412,6 +412,11 @@ def _square_family_orbit(n, m, theta, e, amplitude, omega=TWO_PI, g=STANDARD_GRA
     return square_orbit(n, m, e, amplitude, omega, g, model="linear")
 
 
+def _square_rotational_family_orbit(n, m, theta, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY):
+    del theta  # the square wedge is theta = 45 deg
+    return square_orbit(n, m, e, amplitude, omega, g, model="rotational")
+
+
 def _ball_family_orbit(n, m, theta, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY):
     del m, theta  # one impact every n drive periods; no wedge
     return ball_orbit(n, e, amplitude, omega, g)
@@ -426,6 +431,10 @@ registry.register(registry.Family(
 registry.register(registry.Family(
     "square", "the cartoon square wedge of Fig. 5 (linear at theta = 45 deg)", _square_family_orbit,
     amplitude_unit="m", uses_theta=False, fixed_theta=math.pi / 4), replace=True)
+registry.register(registry.Family(
+    "square-rotational", "the square wedge of Fig. 8: rotational at theta = 45 deg with rho = 1 (38) (amplitude an "
+    "angle)", _square_rotational_family_orbit, amplitude_unit="rad", uses_theta=False, fixed_theta=math.pi / 4),
+    replace=True)
 registry.register(registry.Family(
     "ball", "Holmes' ball on a vibrating table (the model of (43); amplitude in metres)", _ball_family_orbit,
     amplitude_unit="m", uses_theta=False, indices="ball"), replace=True)

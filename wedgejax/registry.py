@@ -7,7 +7,7 @@ the sweeps, the boundaries, the figures and the command line find a family here 
 test a model's type.
 
 Each model module registers its own families when it is imported (:mod:`wedgejax.orbits`: the
-rotational, linear, square and ball families; :mod:`wedgejax.exact`: ``exact``). :data:`BUILTIN`
+rotational, linear, square, square-rotational and ball families; :mod:`wedgejax.exact`: ``exact``). :data:`BUILTIN`
 names the module of each built-in family, so that :func:`names` is known without importing JAX
 (the command line's ``--help`` stays fast) and :func:`get` imports the module on first use. A user
 adds a family with :func:`register`.
@@ -24,6 +24,7 @@ BUILTIN = {
     "rotational": "wedgejax.orbits",
     "linear": "wedgejax.orbits",
     "square": "wedgejax.orbits",
+    "square-rotational": "wedgejax.orbits",
     "exact": "wedgejax.exact",
     "ball": "wedgejax.orbits",
 }

@@ -76,8 +76,12 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
             ax.plot(line[:, 0], line[:, 1], color="#08519c", lw=1.5)
         traced = None
         if not quick:  # continuation costs seconds per plane: full resolution only
+            # The period-two boundaries are those of the rho = 1 orbit itself ("square-rotational"): the
+            # general rotational family solves (52) for rho at 45 deg, a larger program that can land on
+            # another family's orbit. Period one has rho = 1 in both (and the closed-form existence edge).
             traced = _common.traced_stable_boundaries(
-                "rotational", n, m, "e", (0.0, 0.995), "amplitude", tuple(np.deg2rad([amp[0], amp[-1]])),
+                "rotational" if n == 2 * m - 1 else "square-rotational", n, m, "e", (0.0, 0.995), "amplitude",
+                tuple(np.deg2rad([amp[0], amp[-1]])),
                 {"theta": np.pi / 4},
                 lambda ee, aa, n=n, m=m: _common.square_points("rotational", n, m, ee, aa).stability == 0)
             for curve in traced or []:
