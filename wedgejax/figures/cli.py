@@ -146,11 +146,23 @@ def _run_parallel(names, out_dir: pathlib.Path, quick: bool, fmt: str, stream, j
             name = futures[future]
             made[name] = future.result()
             _report_done(name, *made[name], len(made), len(names), stream)
-    except BaseException:
-        pool.shutdown(wait=False, cancel_futures=True)
+    except BaseException:  # an error in a figure, or Ctrl-C: stop the other figures now
+        _stop(pool)
         raise
     pool.shutdown()
     return made
+
+
+def _stop(pool) -> None:
+    """Cancel the figures not started and end the worker processes (a worker catches Ctrl-C and goes on)."""
+    terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
+    if terminate is not None:
+        terminate()
+        return
+    processes = list((getattr(pool, "_processes", None) or {}).values())  # shutdown forgets them
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
 
 
 def _handler(args) -> int:
