@@ -16,9 +16,9 @@ from wedgejax.sweep.progress import bar
 from . import FIGURES, _common, available, load
 
 FORMATS = ("png", "pdf", "svg")
-# Seconds of each figure at full resolution on the 2-core machine of figures/README.md (Timings): the
-# workers of ``--jobs`` take the longest first, so that no long figure starts last.
-COST = {"fig8": 64, "fig7": 61, "coexistence": 36, "basins": 34, "fig11": 20, "lyapunov": 13, "exact": 12,
+# Seconds of each figure at full resolution, alone on the 2-core machine of figures/README.md (2026-12-22):
+# the workers of ``--jobs`` take the longest first, so that no long figure starts last.
+COST = {"fig7": 65, "fig8": 44, "basins": 34, "coexistence": 24, "fig11": 20, "lyapunov": 13, "exact": 12,
         "band43": 7, "fig3": 4, "cascade": 4, "fig4": 3, "table1": 1}
 MAX_DEFAULT_JOBS = 4
 
