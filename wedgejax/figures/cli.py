@@ -110,7 +110,12 @@ def _report_done(name, paths, seconds, done, total, stream) -> None:
 
 
 def _worker_start() -> None:
-    """Prepare a worker process as the command line prepares itself (float64, compiler flags, the cache)."""
+    """Prepare a worker process as the command line prepares itself (float64, compiler flags, the cache).
+
+    Before JAX starts its backend: a GPU is shared by the workers, so each allocates its memory as it
+    needs it (``XLA_PYTHON_CLIENT_PREALLOCATE=false`` unless the user set it) instead of taking 75 % of it.
+    """
+    os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
     from wedgejax.cli.app import _prepare_jax
 
     _prepare_jax()
@@ -128,13 +133,11 @@ def _run_parallel(names, out_dir: pathlib.Path, quick: bool, fmt: str, stream, j
 
     Workers are started fresh (``spawn``: JAX cannot be forked once started) and prepared as the
     command line is (:func:`_worker_start`); they share the cache folder, so a program one of them
-    compiled is loaded by the others. A GPU is shared by the workers: each allocates its memory as
-    it needs it (``XLA_PYTHON_CLIENT_PREALLOCATE=false`` unless set) instead of taking 75 % of it.
+    compiled is loaded by the others.
     """
     import concurrent.futures as cf
     import multiprocessing
 
-    os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")  # inherited by the workers
     order = sorted(names, key=lambda n: -COST.get(n, 10))
     print(f"wedgejax figures: {len(names)} figure(s) in {jobs} worker processes (--jobs 1: one process)",
           file=stream, flush=True)
