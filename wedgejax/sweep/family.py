@@ -318,8 +318,9 @@ def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0
     ``theta`` rows x the ``A`` axis (:func:`~wedgejax.sweep.engine.map_blocks`), the per-``theta``
     work done once per row; the same classes, reasons and existence as the per-point path, the
     radius to rounding. Coexistence counts are swept in blocks too (float64), every family.
-    ``precision``: ``"float64"``, or ``"mixed"`` (block mode only: the kernel in float32, every point near a decision recomputed in float64, so the verdict
-    is float64's; the spectral radius is kept in float32, ``metadata["dtypes"]``). With
+    ``precision``: ``"float64"``, or ``"mixed"`` (block mode only: the kernel in float32, every point
+    near a decision recomputed in float64, so the verdict is float64's; the spectral radius is kept
+    in float32, ``metadata["dtypes"]``). With
     ``"mixed"`` and ``state=None`` the state is not kept; asking for it, the multipliers or the
     coexistence counts with ``"mixed"`` raises :class:`SweepError`. Without the radius the atlas's
     ``spectral_radius`` is a read-only NaN view (no memory) and the file stores it deflated.
