@@ -61,6 +61,47 @@ def test_worker_processes_write_the_files_of_one_process(made, tmp_path, capfd):
     assert (tmp_path / "fig4.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_ctrl_c_ends_the_worker_processes(tmp_path):
+    """Ctrl-C during ``--jobs 2``: exit status 130, and no worker goes on (a worker catches the interrupt).
+
+    Interrupted while both workers make their first figure, no figure is finished: a worker left
+    running would take the next one (fig11, band43) and write its files. The command runs in its own
+    process group, which its spawned workers join; once it has exited, the group must be empty.
+    """
+    import os
+    import signal
+    import time
+
+    code = "import sys; from wedgejax.cli import main; sys.exit(main(sys.argv[1:]))"
+    cmd = [sys.executable, "-c", code, "figures", "--quick", "--jobs", "2", "--out", str(tmp_path),
+           "fig7", "fig8", "fig11", "band43"]
+
+    def own_group():
+        signal.signal(signal.SIGINT, signal.SIG_DFL)  # as in a terminal (a background shell ignores it)
+        os.setpgrp()
+
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, preexec_fn=own_group)
+    started = 0
+    for line in proc.stderr:  # both workers have begun a figure
+        started += line.rstrip().endswith("(quick) ...")
+        if started == 2:
+            break
+    assert started == 2
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and "interrupted" in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    for _ in range(100):
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        os.killpg(proc.pid, signal.SIGKILL)
+        pytest.fail("worker processes still running after the command ended")
+
+
 def test_other_formats(tmp_path):
     assert main(["figures", "--quick", "--format", "svg", "--out", str(tmp_path), "fig4"]) == 0
     assert "<svg" in (tmp_path / "fig4.svg").read_text()[:2000]
