@@ -156,24 +156,24 @@ def _classify(starts, orbit: Orbit, mirror: Orbit, impacts: int, max_period: int
     starts = _wrap_phase(starts, params)
     cls = type(starts)
 
-    # One scan over impacts + length impacts; the carry keeps the last length + 1 states (a ring
-    # buffer), so that one compiled loop body serves both the transient and the tail.
+    # The transient (impacts impacts) carries the state alone; only the tail's length impacts
+    # after it are recorded (a ring buffer of the last states carried through every impact
+    # copied them all at each one: most of the memory traffic of a large grid).
     def body(carry, _):
-        s, reason, ed, hist = carry
+        s, reason, ed = carry
         nxt, _, code = step_with_reason(s, params, ed)
         reason = jnp.where(reason != Reason.OK, reason, code)
         nxt = _wrap_phase(nxt, params)
-        hist = cls(*(jnp.concatenate([h[..., 1:], x[..., None]], -1) for h, x in zip(hist, nxt)))
-        return (nxt, reason, 1 - ed, hist), None
+        return (nxt, reason, 1 - ed), nxt
 
-    hist0 = cls(*(jnp.repeat(x[..., None], length + 1, -1) for x in starts))
-    init = (starts, jnp.zeros(shape, jnp.int32), jnp.int32(0), hist0)
-    (_, reason, _, hist), _ = jax.lax.scan(body, init, None, length=impacts + length)
+    init = (starts, jnp.zeros(shape, jnp.int32), jnp.int32(0))
+    carry, _ = jax.lax.scan(lambda c, x: (body(c, x)[0], None), init, None, length=impacts)
+    last = carry[0]
+    (_, reason, _), recorded = jax.lax.scan(body, carry, None, length=length)
     scale = orbit_scale(orbit)
 
     # tail[j] is the state impacts + j impacts after the start; tail[0] = last (a right-edge state).
-    tail = [cls(*(leaf[..., j] for leaf in hist)) for j in range(length + 1)]
-    last = tail[0]
+    tail = [last] + [cls(*(leaf[j] for leaf in recorded)) for j in range(length)]
 
     def dist(a, b):
         return max_norm(scaled_difference(a, b, params, scale))
