@@ -72,15 +72,13 @@ def test_ctrl_c_ends_the_worker_processes(tmp_path):
     import signal
     import time
 
-    code = "import sys; from wedgejax.cli import main; sys.exit(main(sys.argv[1:]))"
+    # Ctrl-C raises KeyboardInterrupt as in a terminal (a background shell or a test runner may have
+    # it ignored, and the workers inherit the command's setting); its own session and process group.
+    code = ("import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+            "from wedgejax.cli import main; sys.exit(main(sys.argv[1:]))")
     cmd = [sys.executable, "-c", code, "figures", "--quick", "--jobs", "2", "--out", str(tmp_path),
            "fig7", "fig8", "fig11", "band43"]
-
-    def own_group():
-        signal.signal(signal.SIGINT, signal.SIG_DFL)  # as in a terminal (a background shell ignores it)
-        os.setpgrp()
-
-    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, preexec_fn=own_group)
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, start_new_session=True)
     started = 0
     for line in proc.stderr:  # both workers have begun a figure
         started += line.rstrip().endswith("(quick) ...")
