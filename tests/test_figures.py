@@ -64,9 +64,10 @@ def test_worker_processes_write_the_files_of_one_process(made, tmp_path, capfd):
 def test_ctrl_c_ends_the_worker_processes(tmp_path):
     """Ctrl-C during ``--jobs 2``: exit status 130, and no worker goes on (a worker catches the interrupt).
 
-    Interrupted while both workers make their first figure, no figure is finished: a worker left
-    running would take the next one (fig11, band43) and write its files. The command runs in its own
-    process group, which its spawned workers join; once it has exited, the group must be empty.
+    Interrupted while both workers make their first figure (fig7, fig8; on a loaded machine one may
+    just finish), neither of the next two is made: a worker left running would take fig11 or band43
+    and write its files. The command runs in its own process group, which its spawned workers join;
+    once it has exited, the group must be empty.
     """
     import os
     import signal
@@ -88,7 +89,7 @@ def test_ctrl_c_ends_the_worker_processes(tmp_path):
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130 and "interrupted" in err, err
-    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(("fig11", "band43"))]
     for _ in range(100):
         try:
             os.killpg(proc.pid, 0)
