@@ -40,7 +40,7 @@ def timing_table(rows, total: float, mode: str) -> str:
     return "\n".join(lines)
 
 
-def run(names, out: str, quick: bool, fmt: str, stream=None, jobs: int = 1) -> list[pathlib.Path]:
+def run(names, out: str, quick: bool, fmt: str, stream=None, jobs: int | None = 1) -> list[pathlib.Path]:
     """Make the figures ``names`` (all offered ones if empty) into ``out``; return the files written.
 
     Progress goes to ``stream`` (stderr): one line before and after each figure, the progress lines
@@ -48,8 +48,9 @@ def run(names, out: str, quick: bool, fmt: str, stream=None, jobs: int = 1) -> l
     table of the seconds each figure took (:func:`timing_table`). Raises :class:`wedgejax.cli.UserError` for a
     name that is not offered, an unknown format, or an output folder that cannot be made.
 
-    ``jobs > 1`` makes the figures in that many worker processes (:func:`_run_parallel`); the
-    figures are independent, so each one's files are those of the serial run.
+    ``jobs > 1`` makes the figures in that many worker processes (:func:`_run_parallel`; None: one
+    per CPU, :func:`default_jobs`); the figures are independent, so each one's files are those of the
+    serial run.
     """
     from wedgejax.cli import UserError
 
@@ -72,8 +73,8 @@ def run(names, out: str, quick: bool, fmt: str, stream=None, jobs: int = 1) -> l
         raise UserError(f"--out {str(out_dir)!r} is not a folder")
 
     start = time.perf_counter()
-    mode = "quick" if quick else "full resolution"
-    jobs = max(1, min(int(jobs), len(names)))
+    mode = _mode(quick)
+    jobs = max(1, min(default_jobs(len(names)) if jobs is None else int(jobs), len(names)))
     if jobs > 1:
         made = _run_parallel(names, out_dir, quick, fmt, stream, jobs)
     else:
@@ -95,6 +96,10 @@ def run(names, out: str, quick: bool, fmt: str, stream=None, jobs: int = 1) -> l
           file=stream, flush=True)
     print(timing_table(timings, total, mode), file=stream, flush=True)
     return written
+
+
+def _mode(quick: bool) -> str:
+    return "quick" if quick else "full resolution"
 
 
 def _make(name: str, out_dir: pathlib.Path, quick: bool, fmt: str):
@@ -123,8 +128,7 @@ def _worker_start() -> None:
 
 def _worker_make(name: str, out_dir: pathlib.Path, quick: bool, fmt: str):
     """Make figure ``name`` in a worker process; its progress lines go to the worker's stderr."""
-    mode = "quick" if quick else "full resolution"
-    print(f"    {name}: {load(name).TITLE} ({mode}) ...", file=sys.stderr, flush=True)
+    print(f"    {name}: {load(name).TITLE} ({_mode(quick)}) ...", file=sys.stderr, flush=True)
     return _make(name, out_dir, quick, fmt)
 
 
@@ -173,9 +177,7 @@ def _handler(args) -> int:
         for name in available():
             print(f"{name:10s} {load(name).TITLE}")
         return 0
-    names = list(dict.fromkeys(args.names)) or available()
-    jobs = default_jobs(len(names)) if args.jobs is None else args.jobs
-    run(names, args.out, args.quick, args.format, jobs=jobs)
+    run(args.names, args.out, args.quick, args.format, jobs=args.jobs)
     return 0
 
 

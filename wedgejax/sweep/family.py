@@ -272,10 +272,10 @@ def _coexistence_block_kernel(model: str, n: int, m: int, radius: bool) -> Calla
 
     :func:`wedgejax.coexistence.count_stable` tabulates ``A(rho)`` for each ``(theta, e)``: the
     tabulation does not depend on the amplitude, and under a ``vmap`` over the ``A`` row with
-    ``theta`` and ``e`` unbatched JAX computes it once per row instead of once per point (4.7 times
-    faster on the (2, 1) orbit in Fig. 11's window, the same counts). The same outputs as the
-    per-point path (:func:`_point_function` with ``coexistence``), in the block interface of
-    :func:`wedgejax.kernels.atlas_kernel`.
+    ``theta`` and ``e`` unbatched JAX computes it once per row instead of once per point (5.2 times
+    faster on the coexistence figure's grid, ``python benchmarks/run.py --only coexistence``; the same
+    counts). The same outputs as the per-point path (:func:`_point_function` with ``coexistence``),
+    in the block interface of :func:`wedgejax.kernels.atlas_kernel`.
     """
     point = _point_function(model, n, m, False, False, True, radius)
     row = jax.vmap(point, in_axes=(None, None, 0, None, None))
