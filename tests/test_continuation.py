@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from wedgejax import boundary as B
-from wedgejax.continuation import _distance_to_polyline, trace_plane
+from wedgejax.continuation import _distance_to_polyline, trace_plane, trace_planes
 from wedgejax.orbits import rotational_minimum_amplitude
 
 DEG = np.pi / 180.0
@@ -157,3 +157,27 @@ def test_cli_trace_bad_input(capsys, argv, message):
     code = main(["trace", *argv])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and message in err
+
+
+def test_planes_traced_together_are_the_planes_traced_alone(traced):
+    """trace_planes (one kernel call per step for all planes, a frame per point) finds each plane's curves.
+
+    The reference for e = 0.5 is the module's plane traced alone; e = 0.8 is traced alone here.
+    The curves agree in type and stop reasons, and each point of one lies on the other's polyline
+    to 1e-12 of the plane (a curve can take one more corrector step beside another plane's).
+    """
+    kw = dict(x="theta", x_range=X_RANGE, y="amplitude", y_range=Y_RANGE, coarse=(12, 12))
+    alone = [traced, trace_plane("rotational", 1, 1, fixed={"e": 0.8}, **kw)]
+    together = trace_planes("rotational", 1, 1, fixed=[{"e": 0.5}, {"e": 0.8}], **kw)
+    assert len(together) == 2
+    for a, b in zip(alone, together):
+        assert len(a.curves) == len(b.curves) > 0
+        assert [c["type"] for c in a.codim2] == [c["type"] for c in b.codim2]
+        for ca, cb in zip(a.curves, b.curves):
+            assert (ca.type, ca.stop_reasons) == (cb.type, cb.stop_reasons)
+            ua, ub = (ca.points - LO) / SPAN, (cb.points - LO) / SPAN
+            assert np.max(_distance_to_polyline(ub, ua)) < 1e-12
+            assert np.max(_distance_to_polyline(ua, ub)) < 1e-12
+    assert trace_planes("rotational", 1, 1, fixed=[], **kw) == []
+    with pytest.raises(ValueError, match="fixed"):
+        trace_planes("rotational", 1, 1, fixed=[{"e": 0.5}, {"theta": 0.5}], **kw)

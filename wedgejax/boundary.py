@@ -233,13 +233,16 @@ def scan_points(model: str, n: int, m: int, frame: Frame, u: Array):
 
 
 @partial(jax.jit, static_argnames=("model", "n", "m"))
-def differentiate_points(model: str, n: int, m: int, frame: Frame, u: Array):
+def differentiate_points(model: str, n: int, m: int, frames: Frame, u: Array):
     """Return ``(exists, margins (B, 4), d margins / du (B, 4, 2), poly (B, d+1), d poly / du)``.
 
-    One forward-mode pass (``jax.jacfwd``, two tangents) per point.
+    One forward-mode pass (``jax.jacfwd``, two tangents) per point. Each point has a frame of its
+    own (``frames``: every field with a leading axis ``B``), so that the points of several planes
+    are evaluated in one call (:func:`wedgejax.continuation.trace_planes`); :func:`differentiate`
+    repeats one frame for every point. One compiled program serves both.
     """
 
-    def one(u):
+    def one(frame, u):
         def f(u):
             exists, mg, poly = frame_margins(model, n, m, frame, u)
             return (mg, poly), (exists, mg, poly)
@@ -247,7 +250,7 @@ def differentiate_points(model: str, n: int, m: int, frame: Frame, u: Array):
         (dmg, dpoly), (exists, mg, poly) = jax.jacfwd(f, has_aux=True)(u)
         return exists, mg, dmg, poly, dpoly
 
-    return jax.vmap(one)(u)
+    return jax.vmap(one)(frames, u)
 
 
 @partial(jax.jit, static_argnames=("model", "n", "m"))
@@ -326,7 +329,37 @@ def evaluate(model: str, n: int, m: int, frame: Frame, u) -> tuple:
 
 def differentiate(model: str, n: int, m: int, frame: Frame, u) -> tuple:
     """Return NumPy ``(exists, margins, d margins / du, poly, d poly / du)`` at ``u`` (B, 2)."""
-    return _chunked(differentiate_points, DIFF_CHUNK, model, n, m, frame, np.asarray(u, dtype=float).reshape(-1, 2))
+    u = np.asarray(u, dtype=float).reshape(-1, 2)
+    return differentiate_rows(model, n, m, repeat_frame(frame, len(u)), u)
+
+
+def repeat_frame(frame: Frame, count: int) -> Frame:
+    """Return ``frame`` with every field repeated ``count`` times along a new leading axis (NumPy)."""
+    return Frame(*(np.broadcast_to(np.asarray(x, dtype=float), (count,) + np.shape(x)) for x in frame))
+
+
+def stack_frames(frames, index) -> Frame:
+    """Return the frames ``frames[index[i]]`` as one :class:`Frame` with a leading axis (NumPy)."""
+    index = np.asarray(index, dtype=int)
+    return Frame(*(np.stack([np.asarray(x, dtype=float) for x in field])[index] for field in zip(*frames)))
+
+
+def differentiate_rows(model: str, n: int, m: int, frames: Frame, u) -> tuple:
+    """:func:`differentiate` with a frame per point (``frames``: fields with a leading axis ``B``)."""
+    u = np.asarray(u, dtype=float).reshape(-1, 2)
+    leaves = [np.asarray(x, dtype=float) for x in frames]
+    arrays = [*leaves, u]
+    store = _program_store()
+
+    def kernel(*xs):
+        args = (Frame(*xs[:4]), xs[4])
+        if store is None:
+            return differentiate_points(model, n, m, *args)
+        return store.call(differentiate_points, (model, n, m), args)
+
+    from .batch import apply
+
+    return apply(kernel, arrays, chunk=DIFF_CHUNK)
 
 
 def existence_edges(model: str, n: int, m: int, frame: Frame, inside, outside) -> np.ndarray:

@@ -52,10 +52,12 @@ from .boundary import (
     Frame,
     _critical_q,
     differentiate,
+    differentiate_rows,
     evaluate,
     make_point,
     plane_frame,
     search_lines,
+    stack_frames,
 )
 from .params import STANDARD_GRAVITY
 
@@ -130,9 +132,13 @@ def _critical_root(multipliers: np.ndarray) -> np.ndarray:
     return np.where(np.abs(np.imag(a)) > 0, np.where(np.imag(a) < 0, np.conj(a), a), 0.5 * (a + b))
 
 
-def trace_curves(model, n, m, frame: Frame, s0, t0, k, *, h0: float, h_min: float, h_max: float,
-                 max_points: int = 400, max_steps: int = 2000):
+def trace_curves(model, n, m, frame, s0, t0, k, *, h0: float, h_min: float, h_max: float,
+                 max_points: int = 400, max_steps: int = 2000, plane=None):
     """Advance curves ``(C,)`` of margins ``k`` from ``s0`` along ``t0`` (frame coordinates) until each stops.
+
+    ``frame``: one :class:`~wedgejax.boundary.Frame`, or a list of them with ``plane`` (C,) the
+    index of each curve's frame: the curves of several planes then advance together, each
+    corrector step one evaluation for all of them.
 
     Pseudo-arclength steps on the unit square of the plane: predictor ``s + h t``, up to six Newton
     corrector steps on ``[F_k(u), c . (u - pred)] = 0`` (``c = t``, or the normal of the domain's
@@ -143,19 +149,28 @@ def trace_curves(model, n, m, frame: Frame, s0, t0, k, *, h0: float, h_min: floa
     :data:`MONITOR_MASK` ends the curve at a codimension-two point.
 
     All curves advance together: every corrector step is one vmapped, jitted evaluation of the
-    margins and their gradients (:func:`wedgejax.boundary.differentiate`, the kernel that also
+    margins and their gradients (:func:`wedgejax.boundary.differentiate_rows`, the kernel that also
     serves the seeds and the 1-D search) for the curves still running; only the bookkeeping is in
     NumPy. (A ``lax.while_loop`` over the same step compiles for longer than the whole trace runs.)
 
-    Returns ``(points (C, max_points, 2), count, reason, codim (C, 5) [p, q, monitor], steps)``.
+    Returns ``(points (C, max_points, 2), count, reason, codim (C, 5) [p, q, monitor], steps (C,))``: the steps
+    tried by each curve.
     """
     s = np.array(s0, dtype=float)
     t = np.array(t0, dtype=float)
     k = np.asarray(k, dtype=int)
     count_c = len(k)
-    _, mg0, _, mult = evaluate(model, n, m, frame, s)
-    lam = _critical_root(mult)
-    g_prev = _monitors(mg0, lam)
+    frames = list(frame) if isinstance(frame, list | tuple) and not isinstance(frame, Frame) else [frame]
+    plane = np.zeros(count_c, dtype=int) if plane is None else np.asarray(plane, dtype=int)
+    rows_frame = stack_frames(frames, plane)
+    g_prev = np.zeros((count_c, 5))
+    lam = np.zeros(count_c, dtype=complex)
+    for p, fr in enumerate(frames):  # the multipliers at the starts: once per plane
+        sel = np.flatnonzero(plane == p)
+        if sel.size:
+            _, mg0, _, mult = evaluate(model, n, m, fr, s[sel])
+            lam[sel] = _critical_root(mult)
+            g_prev[sel] = _monitors(mg0, lam[sel])
     h = np.full(count_c, float(h0))
     pts = np.zeros((count_c, max_points, 2))
     pts[:, 0] = s
@@ -163,7 +178,7 @@ def trace_curves(model, n, m, frame: Frame, s0, t0, k, *, h0: float, h_min: floa
     active = np.ones(count_c, dtype=bool)
     reason = np.full(count_c, RUNNING)
     codim = np.full((count_c, 5), np.nan)
-    steps = 0
+    steps = np.zeros(count_c, dtype=int)
     for _ in range(max_steps):
         a = np.flatnonzero(active)
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -177,7 +192,7 @@ def trace_curves(model, n, m, frame: Frame, s0, t0, k, *, h0: float, h_min: floa
         a, axis, edge_tau = a[~out], axis[~out], edge_tau[~out]
         if a.size == 0:
             break
-        steps += a.size
+        steps[a] += 1
         sa, ta, ha, ka = s[a], t[a], h[a], k[a]
         rows = np.arange(a.size)
         at_edge = ha >= edge_tau
@@ -190,7 +205,7 @@ def trace_curves(model, n, m, frame: Frame, s0, t0, k, *, h0: float, h_min: floa
         du = np.full(a.size, np.inf)
         f_pred = None
         for it in range(6):
-            _, mg, dmg, poly, _ = differentiate(model, n, m, frame, u)
+            _, mg, dmg, poly, _ = differentiate_rows(model, n, m, Frame(*(x[a] for x in rows_frame)), u)
             f, g = mg[rows, ka], dmg[rows, ka]
             if it == 0:
                 f_pred = f
@@ -381,96 +396,157 @@ def trace_plane(model: str, n: int, m: int, *, x: str = "theta", x_range=(0.1, 1
     Returns :class:`TraceResult`: ``curves`` (``Curve(points (N, 2) [x, y], type, stop_reasons)``)
     and ``codim2``, a list of ``{"type": ..., "point": [x, y], "curve_type": ...}``.
     """
+    return trace_planes(model, n, m, x=x, x_range=x_range, y=y, y_range=y_range, fixed=[fixed], coarse=coarse,
+                        omega=omega, g=g, max_points=max_points, h_max=h_max, h_min=h_min, max_rounds=max_rounds,
+                        existence=existence, line_samples=line_samples)[0]
+
+
+def trace_planes(model: str, n: int, m: int, *, x: str = "theta", x_range=(0.1, 1.0), y: str = "amplitude",
+                 y_range=(0.01, 0.5), fixed=(), coarse=(24, 24), omega: float = TWO_PI,
+                 g: float = STANDARD_GRAVITY, max_points: int = 400, h_max: float = 0.02, h_min: float = 1e-7,
+                 max_rounds: int = 16, existence: bool = True, line_samples: int | None = None) -> list:
+    """Return :func:`trace_plane` of each plane ``fixed[i]`` (e.g. ``[{"e": 0.3}, {"e": 0.5}]``), traced together.
+
+    The planes share the axes and ranges and differ in the third parameter: Fig. 7's five
+    restitutions. Their rounds run side by side and each continuation step is one evaluation for
+    the curves of every plane (:func:`trace_curves` with a frame per curve), so that the
+    per-call cost of the compiled kernel is paid once per step, not once per plane. Each plane's
+    curves are those :func:`trace_plane` finds alone, to the corrector's tolerance (a curve can
+    take one more corrector step here, while another plane's curve converges).
+    """
     if x not in PARAMETERS or y not in PARAMETERS or x == y:
         raise ValueError(f"x and y must be two different names of {PARAMETERS}, got {x!r}, {y!r}")
-    fixed = dict(fixed or {})
     third = [p for p in PARAMETERS if p not in (x, y)][0]
-    if third not in fixed:
-        raise ValueError(f"trace_plane in ({x}, {y}) needs fixed={{{third!r}: value}}")
+    fixed = [dict(f or {}) for f in fixed]
+    for f in fixed:
+        if third not in f:
+            raise ValueError(f"trace_plane in ({x}, {y}) needs fixed={{{third!r}: value}}")
     x_range, y_range = _range(x, x_range), _range(y, y_range)
     nx, ny = (int(c) for c in coarse)
     if nx < 2 or ny < 2:
         raise ValueError(f"coarse grid needs at least 2 x 2 points, got {coarse}")
-    base = make_point(**{third: fixed[third]}, omega=omega, g=g)
     lo = np.array([x_range[0], y_range[0]])
     span = np.array([x_range[1] - x_range[0], y_range[1] - y_range[0]])
-    frame = plane_frame(x, y, lo, span, base)
-
-    # 1. Seeds: every boundary on the grid's lines (columns and rows), found as in the 1-D search
-    #    (vmapped scan, existence edges bisected and scanned logarithmically, safeguarded Newton).
-    gx, gy = np.linspace(0.0, 1.0, nx), np.linspace(0.0, 1.0, ny)
-    starts_l = np.concatenate([np.stack([gx, np.zeros(nx)], -1), np.stack([np.zeros(ny), gy], -1)])
-    ends_l = np.concatenate([np.stack([gx, np.ones(nx)], -1), np.stack([np.ones(ny), gy], -1)])
-    hits = search_lines(model, n, m, frame, starts_l, ends_l, samples=line_samples or max(64, 4 * max(nx, ny)),
-                        edge_samples=64)
-    evaluations = hits.evaluations
     margins = (FOLD, FLIP, NEIMARK_SACKER) + ((EXISTENCE,) if existence else ())
-    curves, codim2, steps_total = [], [], 0
-    seed_pts, seed_k = hits.point, hits.kind
-    if seed_k.size:
-        _, mg_seed, _, _ = evaluate(model, n, m, frame, seed_pts)
-        # An existence limit is traced only where it has a closed form (a smooth margin).
-        keep = np.isin(seed_k, margins) & ((seed_k != EXISTENCE) | np.isfinite(mg_seed[:, EXISTENCE]))
-        seed_pts, seed_k = seed_pts[keep], seed_k[keep]
-    if seed_k.size == 0:
-        return TraceResult(curves, codim2, x, y, x_range, y_range, 0, evaluations)
-    seed_cells = np.stack([np.clip(np.floor(seed_pts[:, 0] * (nx - 1)), 0, nx - 2),
-                           np.clip(np.floor(seed_pts[:, 1] * (ny - 1)), 0, ny - 2)], -1).astype(int)
+    planes = [_Plane(model, n, m, plane_frame(x, y, lo, span, make_point(**{third: f[third]}, omega=omega, g=g)),
+                     (nx, ny), margins, line_samples) for f in fixed]
     cell = 1.0 / max(nx - 1, ny - 1)
-    tol = 0.05 * cell  # a seed this close to a traced curve of its margin lies on it
-    covered = np.zeros(len(seed_k), dtype=bool)
-    # Continuations past codimension-two points: (codim-2 point, next point, direction, k, parent
-    # line). The next point is a step past the codim-2 point, on the parent line's own extension.
-    pending = []
-    lines = []  # (scaled points, k, (start reason, end reason))
+    for _round in range(max_rounds):
+        starts = [(p, p.begin_round()) for p in planes if not p.done]
+        starts = [(p, r) for p, r in starts if r is not None]
+        if not starts:
+            break
+        s0 = np.concatenate([r[0] for _, r in starts])
+        t0 = np.concatenate([r[1] for _, r in starts])
+        kk = np.concatenate([r[2] for _, r in starts])
+        owner = np.concatenate([np.full(len(r[2]), i) for i, (_, r) in enumerate(starts)])
+        pts, cnt, reason, codim, steps = trace_curves(model, n, m, [p.frame for p, _ in starts], s0, t0, kk,
+                                                      h0=min(0.5 * cell, h_max), h_min=h_min, h_max=h_max,
+                                                      max_points=max_points, plane=owner)
+        for i, (p, _) in enumerate(starts):
+            sel = owner == i
+            p.end_round(pts[sel], cnt[sel], reason[sel], codim[sel], int(np.sum(steps[sel])))
+    out = []
+    for p in planes:
+        curves = [Curve(lo + line * span, MARGINS[k], tuple(reasons)) for line, k, reasons in p.lines]
+        codim2 = _unique_codim2([dict(c, point=lo + c["point"] * span) for c in p.codim2], 1e-6 * span)
+        out.append(TraceResult(curves, codim2, x, y, x_range, y_range, p.steps, p.evaluations))
+    return out
 
-    def on_traced(points, k, exclude=None):
+
+class _Plane:
+    """One plane of :func:`trace_planes`: its seeds, the curves traced so far, and what the next round starts.
+
+    1. the seeds: every boundary on the coarse grid's lines (columns and rows), found as in the 1-D
+       search (vmapped scan, existence edges bisected and scanned logarithmically, safeguarded Newton);
+    2. each round (:meth:`begin_round`) starts the continuations past the last round's
+       codimension-two points, or else one seed per connected group of uncovered boundary cells, in
+       both directions; :meth:`end_round` locates the codimension-two points its curves ended at,
+       joins each seed's two halves into a line, and marks the seeds the lines pass through.
+    Points are frame coordinates (the unit square); :func:`trace_planes` scales them at the end.
+    """
+
+    def __init__(self, model, n, m, frame: Frame, coarse, margins, line_samples):
+        self.model, self.n, self.m, self.frame, self.margins = model, n, m, frame, margins
+        nx, ny = self.coarse = coarse
+        gx, gy = np.linspace(0.0, 1.0, nx), np.linspace(0.0, 1.0, ny)
+        starts_l = np.concatenate([np.stack([gx, np.zeros(nx)], -1), np.stack([np.zeros(ny), gy], -1)])
+        ends_l = np.concatenate([np.stack([gx, np.ones(nx)], -1), np.stack([np.ones(ny), gy], -1)])
+        hits = search_lines(model, n, m, frame, starts_l, ends_l, samples=line_samples or max(64, 4 * max(nx, ny)),
+                            edge_samples=64)
+        self.evaluations, self.steps = hits.evaluations, 0
+        self.lines = []  # (scaled points, k, (start reason, end reason))
+        self.codim2 = []  # {"type", "point" (frame coordinates), "curve_type"}
+        # Continuations past codimension-two points: (codim-2 point, next point, direction, k, parent
+        # line). The next point is a step past the codim-2 point, on the parent line's own extension.
+        self.pending = []
+        seed_pts, seed_k = hits.point, hits.kind
+        if seed_k.size:
+            _, mg_seed, _, _ = evaluate(model, n, m, frame, seed_pts)
+            # An existence limit is traced only where it has a closed form (a smooth margin).
+            keep = np.isin(seed_k, margins) & ((seed_k != EXISTENCE) | np.isfinite(mg_seed[:, EXISTENCE]))
+            seed_pts, seed_k = seed_pts[keep], seed_k[keep]
+        self.seed_pts, self.seed_k = seed_pts, seed_k
+        self.done = seed_k.size == 0
+        self.seed_cells = np.stack([np.clip(np.floor(seed_pts[:, 0] * (nx - 1)), 0, nx - 2),
+                                    np.clip(np.floor(seed_pts[:, 1] * (ny - 1)), 0, ny - 2)], -1).astype(int)
+        self.tol = 0.05 / max(nx - 1, ny - 1)  # a seed this close to a traced curve of its margin lies on it
+        self.covered = np.zeros(len(seed_k), dtype=bool)
+        self.starts = []
+
+    def on_traced(self, points, k, exclude=None):
         near = np.zeros(len(points), dtype=bool)
-        for i, (line, kl, _) in enumerate(lines):
+        for i, (line, kl, _) in enumerate(self.lines):
             if kl == k and i != exclude:
-                near |= _distance_to_polyline(points, line) < tol
+                near |= _distance_to_polyline(points, line) < self.tol
         return near
 
-    for _round in range(max_rounds):
+    def begin_round(self):
+        """Return the curves ``(s0, t0, k)`` this round starts, or None when the plane is done."""
         # Continuations past codimension-two points go first, alone: the seeds they pass through
         # are then covered. Otherwise one seed per connected group of uncovered boundary cells.
         kept = []
-        for pd in pending:
+        for pd in self.pending:
             # Two curves that met one codim-2 point from the same side continue it the same way.
-            twin = any(pd[3] == q[3] and (np.linalg.norm(pd[1] - q[1]) < tol or (
+            twin = any(pd[3] == q[3] and (np.linalg.norm(pd[1] - q[1]) < self.tol or (
                 np.linalg.norm(pd[0] - q[0]) < 1e-8 and np.dot(pd[2], q[2]) > 0.9)) for q in kept)
-            if not twin and not on_traced(pd[1][None], pd[3], exclude=pd[4])[0]:
+            if not twin and not self.on_traced(pd[1][None], pd[3], exclude=pd[4])[0]:
                 kept.append(pd)
-        pending = kept
+        self.pending = kept
+        nx, ny = self.coarse
         starts = []
-        for k in margins if not pending else ():
-            idx = np.flatnonzero((seed_k == k) & ~covered)
+        for k in self.margins if not self.pending else ():
+            idx = np.flatnonzero((self.seed_k == k) & ~self.covered)
             flags = np.zeros((nx - 1, ny - 1), dtype=bool)
-            flags[seed_cells[idx, 0], seed_cells[idx, 1]] = True
-            labels = _components(flags)[seed_cells[idx, 0], seed_cells[idx, 1]]
+            flags[self.seed_cells[idx, 0], self.seed_cells[idx, 1]] = True
+            labels = _components(flags)[self.seed_cells[idx, 0], self.seed_cells[idx, 1]]
             _, first = np.unique(labels, return_index=True)
             starts += list(idx[np.sort(first)])
-        if not starts and not pending:
-            break
+        self.starts = starts
+        if not starts and not self.pending:
+            self.done = True
+            return None
         s0, t0, kk = [], [], []
         if starts:
-            sp = seed_pts[starts]
-            tang = _tangents(model, n, m, frame, sp, seed_k[starts])
+            sp = self.seed_pts[starts]
+            tang = _tangents(self.model, self.n, self.m, self.frame, sp, self.seed_k[starts])
             for j, i in enumerate(starts):
                 for sign in (1.0, -1.0):
                     s0.append(sp[j])
                     t0.append(sign * tang[j])
-                    kk.append(int(seed_k[i]))
-        for _, nxt, direction, k, _ in pending:
+                    kk.append(int(self.seed_k[i]))
+        for _, nxt, direction, k, _ in self.pending:
             s0.append(nxt)
             t0.append(direction)
             kk.append(k)
-        count = len(s0)
-        pts, cnt, reason, codim, steps = trace_curves(model, n, m, frame, np.array(s0), np.array(t0), np.array(kk),
-                                                      h0=min(0.5 * cell, h_max), h_min=h_min, h_max=h_max,
-                                                      max_points=max_points)
-        steps_total += steps
+        self.kk = kk
+        return np.array(s0).reshape(-1, 2), np.array(t0).reshape(-1, 2), np.array(kk, dtype=int)
 
+    def end_round(self, pts, cnt, reason, codim, steps):
+        """Take this round's traced curves (:func:`trace_curves`' outputs for the curves of :meth:`begin_round`)."""
+        model, n, m, frame, kk, starts = self.model, self.n, self.m, self.frame, self.kk, self.starts
+        self.steps += steps
+        count = len(kk)
         # Locate the codimension-two points and end their curves there.
         ends = {}
         hits = [c for c in range(count) if reason[c] == CODIM2]
@@ -485,7 +561,7 @@ def trace_plane(model: str, n: int, m: int, *, x: str = "theta", x_range=(0.1, 1
             for r, c in enumerate(hits):
                 kind = _codim2_type(kk[c], int(hj[r]), float(qs[r]))
                 ends[c] = xs[r]
-                codim2.append({"type": kind, "point": lo + xs[r] * span, "curve_type": MARGINS[kk[c]]})
+                self.codim2.append({"type": kind, "point": xs[r], "curve_type": MARGINS[kk[c]]})
                 # Past a 1:1 or 1:2 point a Neimark-Sacker curve is a neutral saddle: it ends.
                 if not (kk[c] == NEIMARK_SACKER and kind in ("resonance 1:1", "resonance 1:2")):
                     direction = hq[r] - hp[r]
@@ -497,6 +573,7 @@ def trace_plane(model: str, n: int, m: int, *, x: str = "theta", x_range=(0.1, 1
                 line[-1] = ends[c]
             return line
 
+        lines = self.lines
         first_of_round = len(lines)
         line_index = {}  # curve of this round -> its line
         skipped = set()
@@ -504,7 +581,7 @@ def trace_plane(model: str, n: int, m: int, *, x: str = "theta", x_range=(0.1, 1
             fwd, bwd = 2 * j, 2 * j + 1
             # Two seeds of one curve in separate groups of cells (where the curve leaves the grid's
             # existing points) trace it twice in the same round: keep it once.
-            if any(kl == kk[fwd] and _distance_to_polyline(seed_pts[starts[j]][None], line)[0] < tol
+            if any(kl == kk[fwd] and _distance_to_polyline(self.seed_pts[starts[j]][None], line)[0] < self.tol
                    for line, kl, _ in lines[first_of_round:]):
                 skipped.update((fwd, bwd))
                 continue
@@ -514,25 +591,20 @@ def trace_plane(model: str, n: int, m: int, *, x: str = "theta", x_range=(0.1, 1
             else:
                 joined = np.concatenate([line_of(bwd)[::-1], line_of(fwd)[1:]])
                 lines.append((joined, kk[fwd], (STOP_REASONS[reason[bwd]], STOP_REASONS[reason[fwd]])))
-        for r, (start, *_rest) in enumerate(pending):
+        for r, (start, *_rest) in enumerate(self.pending):
             c = 2 * len(starts) + r
             line_index[c] = len(lines)
             lines.append((np.concatenate([start[None], line_of(c)]), kk[c], ("codim2", STOP_REASONS[reason[c]])))
         new_pending = [pd for pd in new_pending if pd[4] not in skipped]  # a duplicate's continuations too
         for pd in new_pending:
             pd[4] = line_index.get(pd[4])
-        pending = new_pending
+        self.pending = new_pending
         # Seeds on a traced curve of their margin are done; so are the seeds just used.
-        for k in margins:
-            idx = np.flatnonzero((seed_k == k) & ~covered)
+        for k in self.margins:
+            idx = np.flatnonzero((self.seed_k == k) & ~self.covered)
             if idx.size:
-                covered[idx] |= on_traced(seed_pts[idx], k)
-        covered[starts] = True
-
-    for line, k, reasons in lines:
-        curves.append(Curve(lo + line * span, MARGINS[k], tuple(reasons)))
-    codim2 = _unique_codim2(codim2, 1e-6 * span)
-    return TraceResult(curves, codim2, x, y, x_range, y_range, steps_total, evaluations)
+                self.covered[idx] |= self.on_traced(self.seed_pts[idx], k)
+        self.covered[starts] = True
 
 
 def _unique_codim2(points: list, tol: np.ndarray) -> list:
@@ -544,4 +616,4 @@ def _unique_codim2(points: list, tol: np.ndarray) -> list:
     return out
 
 
-__all__ = ["Curve", "TraceResult", "trace_plane", "STOP_REASONS"]
+__all__ = ["Curve", "TraceResult", "trace_plane", "trace_planes", "STOP_REASONS"]

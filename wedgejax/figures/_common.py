@@ -258,24 +258,6 @@ def square_points(model: str, n: int, m: int, e, amplitude, omega=TWO_PI, g=G) -
     return Atlas(*chunked(_square_kernel(model, n, m), (e, amplitude), (float(omega), float(g))))
 
 
-@functools.cache
-def _family_kernel(model: str, n: int, m: int):
-    import jax
-
-    from wedgejax.family import analyse
-
-    def point(theta, e, amplitude, omega, g):
-        a = analyse(model, n, m, theta, e, amplitude, omega, g)
-        return a.exists, a.stability, a.spectral_radius, a.reason
-
-    return jax.jit(jax.vmap(point, (0, 0, 0, None, None)))
-
-
-def family_points(model: str, n: int, m: int, theta, e, amplitude, omega=TWO_PI, g=G) -> Atlas:
-    """Return :func:`wedgejax.family.analyse` at the points ``(theta[i], e[i], amplitude[i])`` (not a grid)."""
-    return Atlas(*chunked(_family_kernel(model, n, m), (theta, e, amplitude), (float(omega), float(g))))
-
-
 # ----------------------------------------------------------------------------------------
 # Traced boundaries (wedgejax.continuation.trace_plane, issue 5), drawn over the grids.
 # ----------------------------------------------------------------------------------------
@@ -291,9 +273,46 @@ def traced_stable_boundaries(model: str, n: int, m: int, x: str, x_range, y: str
     ``side`` (a fraction of the plane's span) on both sides of each traced point along the curve's
     normal.
     """
-    from wedgejax.continuation import trace_plane
+    return traced_stable_boundaries_planes(model, n, m, x, x_range, y, y_range, [fixed], [classify], side, coarse)[0]
 
-    result = trace_plane(model, n, m, x=x, x_range=x_range, y=y, y_range=y_range, fixed=fixed, coarse=coarse)
+
+def traced_stable_boundaries_planes(model: str, n: int, m: int, x: str, x_range, y: str, y_range, fixed: list,
+                                    classify: list | None, side: float = 1e-7, coarse=(24, 24)) -> list:
+    """Return :func:`traced_stable_boundaries` of each plane ``fixed[i]`` (classified by ``classify[i]``).
+
+    The planes are traced together (:func:`wedgejax.continuation.trace_planes`: one kernel call per
+    continuation step for all of them), which is what makes Fig. 7's ten planes affordable.
+    ``classify=None`` classifies by the continuation's own compiled scan
+    (:func:`wedgejax.boundary.evaluate`: :func:`wedgejax.family.analyse` of ``model``, the class
+    :func:`family_points` gives), so that no other program is compiled for it.
+    """
+    from wedgejax.continuation import trace_planes
+
+    results = trace_planes(model, n, m, x=x, x_range=x_range, y=y, y_range=y_range, fixed=fixed, coarse=coarse)
+    if classify is None:
+        classify = [_scan_classifier(model, n, m, x, y, f) for f in fixed]
+    return [_stable_pieces(r, x_range, y_range, c, side) for r, c in zip(results, classify)]
+
+
+def _scan_classifier(model: str, n: int, m: int, x: str, y: str, fixed: dict):
+    """Return ``classify(x, y) -> stable`` by :func:`wedgejax.boundary.evaluate` in the plane's frame.
+
+    The frame has origin 0 and unit axes, so its points are ``(x, y)`` exactly (every product is by
+    1 or 0): the class is that of :func:`wedgejax.family.analyse` at the given parameters.
+    """
+    from wedgejax import boundary
+
+    frame = boundary.plane_frame(x, y, (0.0, 0.0), (1.0, 1.0), boundary.make_point(**fixed, omega=TWO_PI, g=G))
+
+    def classify(xv, yv):
+        u = np.stack([np.asarray(xv, float).ravel(), np.asarray(yv, float).ravel()], -1)
+        return boundary.evaluate(model, n, m, frame, u)[2] == 0
+
+    return classify
+
+
+def _stable_pieces(result, x_range, y_range, classify, side: float) -> list:
+    """Return the pieces of ``result``'s curves with the stable set on exactly one side (see above)."""
     span = np.array([x_range[1] - x_range[0], y_range[1] - y_range[0]], dtype=float)
     curves = [c for c in result.curves if len(c.points) >= 2]
     if not curves:

@@ -112,6 +112,11 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
             "panels": []}
     handles = []
     lo, hi = np.inf, 0.0
+    traced_planes = [None] * len(RESTITUTIONS)
+    if not quick:  # continuation costs seconds per plane: full resolution only; the planes traced together
+        traced_planes = _common.traced_stable_boundaries_planes(
+            "rotational", N, M, "theta", tuple(np.deg2rad(THETA_RANGE)), "amplitude",
+            tuple(np.deg2rad(AMPLITUDE_RANGE)), [{"e": e} for e in RESTITUTIONS], None)
     for j, e in enumerate(RESTITUTIONS):
         fill, dots = COLOURS[e]
         stable = atlas.stability[:, j, :] == Stability.STABLE
@@ -130,15 +135,10 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
         fold_deg = np.rad2deg(fold[:, 0])
         ax.plot(theta_deg, fold_deg, "-", color="tab:blue" if e == 0.5 else "tab:cyan", lw=0.7)
         below_old = stable & ~principal
-        traced = None
-        if not quick:  # continuation costs seconds per plane: full resolution only
-            traced = _common.traced_stable_boundaries(
-                "rotational", N, M, "theta", tuple(np.deg2rad(THETA_RANGE)), "amplitude",
-                tuple(np.deg2rad(AMPLITUDE_RANGE)), {"e": e},
-                lambda th, a, e=e: _common.family_points("rotational", N, M, th, e, a).stability == 0)
-            for curve in traced or []:
-                pts = _common.degrees(curve["points"])
-                ax.plot(pts[:, 0], pts[:, 1], "--", color="tab:red", lw=1.0, dashes=(3, 2))
+        traced = traced_planes[j]
+        for curve in traced or []:
+            pts = _common.degrees(curve["points"])
+            ax.plot(pts[:, 0], pts[:, 1], "--", color="tab:red", lw=1.0, dashes=(3, 2))
         decay, decreased, exists, radius, classes, rho = perturbation_check(flat_theta, e, flat_amp)
         point = {"decay": decay[-1], "decreased": decreased[-1], "radius": radius[-1], "class": classes[-1],
                  "rho": rho[-1]}

@@ -78,7 +78,7 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
     from wedgejax.orbits import rotational_minimum_amplitude
 
     fig, axes = plt.subplots(1, 2, figsize=(12.0, 4.8))
-    steps = _common.Steps("fig7", len(PANELS) * (1 + len(RESTITUTIONS)))
+    steps = _common.Steps("fig7", len(PANELS) * (1 + len(RESTITUTIONS) + (not quick)))
     data = {"figure": "Fig. 7", "model": "rotational (small-amplitude, Section V)",
             "classes": {str(int(s)): LABELS[int(s)] for s in Stability},
             "units": {"theta": "deg", "amplitude": "deg"}, "panels": []}
@@ -88,6 +88,13 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
         steps.step(f"({key}) atlas of {theta_deg.size} x {len(RESTITUTIONS)} x {amp_deg.size} points")
         entry = {"panel": key, "n": n, "m": m, "theta_deg": theta_deg, "amplitude_deg": amp_deg, "curves": []}
         i45 = int(np.argmin(np.abs(theta_deg - 45.0)))
+        traced_planes = [None] * len(RESTITUTIONS)
+        if not quick:  # continuation costs seconds per plane: full resolution only
+            # The five planes are traced together: one kernel call per continuation step for all.
+            traced_planes = _common.traced_stable_boundaries_planes(
+                "rotational", n, m, "theta", tuple(np.deg2rad([theta_deg[0], theta_deg[-1]])), "amplitude",
+                tuple(np.deg2rad([amp_deg[0], amp_deg[-1]])), [{"e": e} for e in RESTITUTIONS], None)
+            steps.step(f"({key}) traced boundaries of {len(RESTITUTIONS)} planes")
         for j, (e, colour) in enumerate(zip(RESTITUTIONS, _common.E_COLOURS)):
             codes = atlas.stability[:, j, :]
             stable = codes == Stability.STABLE
@@ -104,15 +111,10 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
             ax.plot(theta_deg, np.where(sliver, a_min, np.nan), "-", color=colour, lw=4, alpha=0.3,
                     solid_capstyle="butt")
             refined = hugging | stable.any(axis=1)
-            traced = None
-            if not quick:  # continuation costs seconds per plane: full resolution only
-                traced = _common.traced_stable_boundaries(
-                    "rotational", n, m, "theta", tuple(np.deg2rad([theta_deg[0], theta_deg[-1]])), "amplitude",
-                    tuple(np.deg2rad([amp_deg[0], amp_deg[-1]])), {"e": e},
-                    lambda th, a, n=n, m=m, e=e: _common.family_points("rotational", n, m, th, e, a).stability == 0)
-                for curve in traced or []:
-                    pts = _common.degrees(curve["points"])
-                    ax.plot(pts[:, 0], pts[:, 1], "--", color=colour, lw=0.9, dashes=(3, 2))
+            traced = traced_planes[j]
+            for curve in traced or []:
+                pts = _common.degrees(curve["points"])
+                ax.plot(pts[:, 0], pts[:, 1], "--", color=colour, lw=0.9, dashes=(3, 2))
             entry["curves"].append({
                 "e": e,
                 "stability_rle": _common.encode_rows(codes),
