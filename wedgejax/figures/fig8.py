@@ -49,6 +49,26 @@ def band_edges(n: int, e, scaled_amplitude_factor: float, omega: float = _common
     return c * scale, np.sqrt(c**2 + 1.0) * scale
 
 
+def _traced_panels(n_a: int, steps) -> dict:
+    """Return the traced stable boundaries of each panel (continuation: full resolution only), by key.
+
+    The period-two boundaries are those of the rho = 1 orbit itself ("square-rotational"): the
+    general rotational family solves (52) for rho at 45 deg, a larger program that can land on
+    another family's orbit. Period one has rho = 1 in both (and the closed-form existence edge).
+    The period-one panels go last: their programs are Fig. 7's, which ``wedgejax figures`` in
+    parallel (``--jobs``) has usually compiled into the shared cache folder by then.
+    """
+    out = {}
+    for key, n, m, a_max in sorted(PANELS, key=lambda p: p[1] == 2 * p[2] - 1):
+        amp = np.linspace(a_max / n_a, a_max, n_a)
+        out[key] = _common.traced_stable_boundaries(
+            "rotational" if n == 2 * m - 1 else "square-rotational", n, m, "e", (0.0, 0.995), "amplitude",
+            tuple(np.deg2rad([amp[0], amp[-1]])), {"theta": np.pi / 4},
+            lambda ee, aa, n=n, m=m: _common.square_points("rotational", n, m, ee, aa).stability == 0)
+        steps.step(f"({key}) traced boundaries")
+    return out
+
+
 def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
     """Draw Fig. 8 (a)-(e) and save the region masks and the band (JSON) beside them."""
     _common.ensure_x64()
@@ -61,7 +81,8 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
     axes = grid_axes.ravel()[:5]
     legend_ax = grid_axes.ravel()[5]
     legend_ax.axis("off")
-    steps = _common.Steps("fig8", len(PANELS))
+    steps = _common.Steps("fig8", len(PANELS) * (1 + (not quick)))
+    traced_panels = {} if quick else _traced_panels(n_a, steps)
     data = {"figure": "Fig. 8", "model": "rotational wedge at theta = 45 deg, rho = 1 (solid); band (43) (dotted)",
             "classes": {str(int(s)): LABELS[int(s)] for s in Stability},
             "units": {"e": "-", "amplitude": "deg"}, "e": e, "panels": []}
@@ -74,19 +95,10 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
         lines = _common.contour_lines(e, amp, stable)
         for line in lines:
             ax.plot(line[:, 0], line[:, 1], color="#08519c", lw=1.5)
-        traced = None
-        if not quick:  # continuation costs seconds per plane: full resolution only
-            # The period-two boundaries are those of the rho = 1 orbit itself ("square-rotational"): the
-            # general rotational family solves (52) for rho at 45 deg, a larger program that can land on
-            # another family's orbit. Period one has rho = 1 in both (and the closed-form existence edge).
-            traced = _common.traced_stable_boundaries(
-                "rotational" if n == 2 * m - 1 else "square-rotational", n, m, "e", (0.0, 0.995), "amplitude",
-                tuple(np.deg2rad([amp[0], amp[-1]])),
-                {"theta": np.pi / 4},
-                lambda ee, aa, n=n, m=m: _common.square_points("rotational", n, m, ee, aa).stability == 0)
-            for curve in traced or []:
-                pts = curve["points"]
-                ax.plot(pts[:, 0], _common.degrees(pts[:, 1]), "--", color="#e6550d", lw=0.9, dashes=(3, 2))
+        traced = traced_panels.get(key)
+        for curve in traced or []:
+            pts = curve["points"]
+            ax.plot(pts[:, 0], _common.degrees(pts[:, 1]), "--", color="#e6550d", lw=0.9, dashes=(3, 2))
         e_fine = np.linspace(0.0, 1.0, 401)
         r_star = square_radius(n, m)
         low, high = (_common.degrees(x) for x in band_edges(n, e_fine, r_star))
