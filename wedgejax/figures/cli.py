@@ -18,7 +18,7 @@ from . import FIGURES, _common, available, load
 FORMATS = ("png", "pdf", "svg")
 # Seconds of each figure at full resolution, alone on the 2-core machine of figures/README.md (2026-12-22):
 # the workers of ``--jobs`` take the longest first, so that no long figure starts last.
-COST = {"fig7": 65, "fig8": 44, "basins": 34, "coexistence": 24, "fig11": 20, "lyapunov": 13, "exact": 12,
+COST = {"fig8": 44, "fig7": 36, "fig11": 28, "basins": 23, "coexistence": 22, "lyapunov": 12, "exact": 11,
         "band43": 7, "fig3": 4, "cascade": 4, "fig4": 3, "table1": 1}
 MAX_DEFAULT_JOBS = 4
 
