@@ -61,35 +61,41 @@ def matched_orbit(n: int, m: int, amplitude_deg: float, r_star: float = R_STAR, 
     return build(n, m, theta, E, amplitude, omega, g), omega
 
 
-def basin_grid(orbit, phases, velocities, impacts: int = IMPACTS):
-    """Return the :class:`wedgejax.basins.Basins` of the (relative velocity x phase) slice through ``orbit``."""
-    from wedgejax.basins import classify, slice_starts
-
-    starts = slice_starts(orbit, "vn", velocities, "phase", phases)
-    return classify(starts, orbit, impacts=impacts)
+WIDTH_SPANS = {"vr": 0.5, "vn": 0.5, "r": 0.5, "phase": math.pi}  # the 1-D scans' half-widths
 
 
-def widths(orbit, count: int, impacts: int = IMPACTS) -> dict:
-    """Return the width of the target's basin along each coordinate through the orbit (1-D scans).
+def basin_and_widths(orbit, phases, velocities, count: int, impacts: int = IMPACTS):
+    """Return the grid's :class:`wedgejax.basins.Basins` (velocity x phase) and the 1-D widths, classified together.
 
-    Offsets of ``vr``/``vn`` relative to ``|V_n*|``, of ``r`` relative to ``R*``, of the phase in radians;
-    the width is that of the connected interval around the orbit (:func:`wedgejax.basins.connected_width`).
+    The grid is the (relative velocity x phase) slice through ``orbit``. The widths are those of the
+    target's basin along each coordinate through the orbit (1-D scans of ``count`` starts): offsets
+    of ``vr``/``vn`` relative to ``|V_n*|``, of ``r`` relative to ``R*``, of the phase in radians;
+    each the connected interval around the orbit (:func:`wedgejax.basins.connected_width`). All
+    starts go through one call of :func:`wedgejax.basins.classify` (each start is classified on its
+    own, so the batch changes no label): one compiled program per orbit instead of two.
     """
+    import jax
     import jax.numpy as jnp
 
-    from wedgejax.basins import Label, classify, connected_width
+    from wedgejax.basins import Label, classify, connected_width, slice_starts
     from wedgejax.params import State
 
-    spans = {"vr": 0.5, "vn": 0.5, "r": 0.5, "phase": math.pi}
-    out = {}
-    for name, span in spans.items():
-        offsets = np.linspace(-span, span, count)
+    grid = slice_starts(orbit, "vn", velocities, "phase", phases)
+    shape = np.shape(grid.vn)
+    parts, offsets = [jax.tree.map(jnp.ravel, grid)], {}
+    for name, span in WIDTH_SPANS.items():
+        offsets[name] = np.linspace(-span, span, count)
         unit = {"vr": orbit.state.vn, "vn": orbit.state.vn, "r": orbit.state.r, "phase": 1.0}[name]
-        leaves = {k: jnp.broadcast_to(v, offsets.shape) for k, v in orbit.state._asdict().items()}
-        leaves[name] = leaves[name] + jnp.asarray(offsets) * unit
-        result = classify(State(**leaves), orbit, impacts=impacts)
-        out[name] = connected_width(np.asarray(result.label) == Label.TARGET, offsets)
-    return out
+        leaves = {k: jnp.broadcast_to(v, (count,)) for k, v in orbit.state._asdict().items()}
+        leaves[name] = leaves[name] + jnp.asarray(offsets[name]) * unit
+        parts.append(State(**leaves))
+    starts = jax.tree.map(lambda *xs: jnp.concatenate(xs), *parts)
+    result = classify(starts, orbit, impacts=impacts)
+    size = int(np.prod(shape))
+    basins = jax.tree.map(lambda x: x[:size].reshape(shape + x.shape[1:]), result)
+    label = np.asarray(result.label)[size:].reshape(len(WIDTH_SPANS), count)
+    widths = {name: connected_width(label[i] == Label.TARGET, offsets[name]) for i, name in enumerate(WIDTH_SPANS)}
+    return basins, widths
 
 
 def plot_basin(out, label, xs, ys, x_name: str, y_name: str, relative: bool = True, title: str = "",
@@ -163,12 +169,11 @@ def compute(quick: bool) -> dict:
             else:  # (51) with the orbit's rho, recovered from its first flight time (44)
                 rho = float(orbit.flight_times[0]) * omega / ((2 * m - 1) * math.pi)
                 r_closed = float(steady_state(n, m, rho, theta, omega, G_TABLE).r)
-            result = basin_grid(orbit, phases, velocities)
+            result, w = basin_and_widths(orbit, phases, velocities, nline)
             label = np.asarray(result.label)
             target = label == Label.TARGET
             i0, j0 = np.argmin(np.abs(phases)), np.argmin(np.abs(velocities))
             frac = fractions(result)
-            w = widths(orbit, nline)
             row = {
                 "amplitude_deg": amp, "exists": True, "omega_rad_per_s": omega, "drive_period_s": 2 * math.pi / omega,
                 "rho": rho, "r_star_m": float(orbit.state.r), "r_star_closed_form_m": r_closed,
