@@ -283,8 +283,8 @@ def traced_stable_boundaries_planes(model: str, n: int, m: int, x: str, x_range,
     The planes are traced together (:func:`wedgejax.continuation.trace_planes`: one kernel call per
     continuation step for all of them), which is what makes Fig. 7's ten planes affordable.
     ``classify=None`` classifies by the continuation's own compiled scan
-    (:func:`wedgejax.boundary.evaluate`: :func:`wedgejax.family.analyse` of ``model``, the class
-    :func:`family_points` gives), so that no other program is compiled for it.
+    (:func:`wedgejax.boundary.evaluate`: the class :func:`wedgejax.family.analyse` of ``model``
+    gives), so that no other program is compiled for it.
     """
     from wedgejax.continuation import trace_planes
 
