@@ -41,7 +41,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .batch import pad, round_up
 from .boundary import (
+    DIFF_CHUNK,
     EXISTENCE,
     FLIP,
     FOLD,
@@ -204,8 +206,13 @@ def trace_curves(model, n, m, frame, s0, t0, k, *, h0: float, h_min: float, h_ma
         u = pred.copy()
         du = np.full(a.size, np.inf)
         f_pred = None
+        # The running curves' frames, padded once per step to whole kernel calls (as the batch
+        # would pad them in every corrector iteration): only u is padded in the iterations.
+        size = round_up(a.size, DIFF_CHUNK)
+        frames_a = Frame(*(pad(x[a], size) for x in rows_frame))
         for it in range(6):
-            _, mg, dmg, poly, _ = differentiate_rows(model, n, m, Frame(*(x[a] for x in rows_frame)), u)
+            out = differentiate_rows(model, n, m, frames_a, pad(u, size))
+            _, mg, dmg, poly, _ = (x[:a.size] for x in out)
             f, g = mg[rows, ka], dmg[rows, ka]
             if it == 0:
                 f_pred = f
