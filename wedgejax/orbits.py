@@ -5,7 +5,7 @@ the flight times (right to left first), the parameter pytree of the map that sus
 (its edge-velocity law or its drive offsets), and a :class:`~wedgejax.reasons.Reason` code. Where
 an orbit does not exist the code says why and the numbers are NaN; nothing raises under ``vmap``.
 
-Equation numbers refer to Ronsse, Lefevre & Sepulchre (2007). Each closed form is checked in the
+Equation numbers refer to Ronsse, Lefevre & Sepulchre (2006). Each closed form is checked in the
 tests to be a fixed point of its map (:mod:`wedgejax.models`) to 1e-10.
 """
 

@@ -78,7 +78,7 @@ def _version() -> str:
 def build_parser() -> argparse.ArgumentParser:
     """Return the parser of every verb (imports no numerical module)."""
     parser = Parser(prog="wedgejax", description="Stability of bounce-juggling orbits in the vibrating wedge "
-                    "billiard (Ronsse, Lefevre & Sepulchre 2007). Angles in degrees, lengths in metres, times in "
+                    "billiard (Ronsse, Lefevre & Sepulchre 2006). Angles in degrees, lengths in metres, times in "
                     "seconds; `wedgejax VERB --help` gives every option's unit and default.")
     parser.add_argument("--version", action="version", version=f"wedgejax {_version()}")
     subparsers = parser.add_subparsers(dest="verb", metavar="VERB", parser_class=Parser)

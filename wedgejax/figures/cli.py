@@ -198,7 +198,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "figures",
         help="regenerate the paper's figures (PNG/PDF/SVG + the data behind each)",
-        description="Regenerate the figures of Ronsse, Lefevre & Sepulchre (2007) from the maps, with the "
+        description="Regenerate the figures of Ronsse, Lefevre & Sepulchre (2006) from the maps, with the "
         "data behind each (JSON) beside it. Without names, makes all of them. "
         "Names: " + ", ".join(available()) + ".",
     )
