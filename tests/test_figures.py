@@ -310,3 +310,43 @@ def test_simulation_figures_build_and_back_the_papers_claims(tmp_path):
             assert exponent[i, j] * int(panel["period"]) == pytest.approx(log_radius, abs=5e-3)
             checked += 1
     assert checked >= 4
+
+
+def test_compile_clock_counts_the_xla_compilations_of_this_process():
+    """The timing table's ``compile`` column: a new program adds its compilation, a cached one nothing."""
+    import time
+
+    import jax
+    import jax.numpy as jnp
+
+    from wedgejax.figures.cli import _compile_clock
+
+    clock = _compile_clock()
+    unique = float(time.time_ns() % 1_000_003) + 0.5  # a constant no earlier run compiled
+    f = jax.jit(lambda x: jnp.sin(x) * unique + jnp.cos(x) ** 2)
+    x = jnp.linspace(0.0, 1.0, 37)
+    c0, t0 = clock[0], time.perf_counter()
+    jax.block_until_ready(f(x))
+    wall = time.perf_counter() - t0
+    spent = clock[0] - c0
+    assert 0.0 < spent <= wall
+    c1 = clock[0]
+    jax.block_until_ready(f(x))  # compiled already: no new compilation
+    assert clock[0] == c1
+
+
+def test_timing_table_has_a_compile_column_within_each_figures_seconds(tmp_path):
+    import io
+
+    from wedgejax.figures.cli import run
+
+    stream = io.StringIO()
+    run(["table1", "fig4"], str(tmp_path), True, "png", stream=stream, jobs=1)
+    table = stream.getvalue().split("timings (quick):\n")[1].splitlines()
+    assert table[0].split() == ["figure", "seconds", "compile", "files"]
+    rows = {r.split()[0]: r.split()[1:] for r in table[1:]}
+    assert set(rows) == {"table1", "fig4", "total"}
+    for name in ("table1", "fig4"):
+        seconds, compile_s, files = float(rows[name][0]), float(rows[name][1]), int(rows[name][2])
+        assert 0.0 <= compile_s <= seconds and files == 2
+    assert int(rows["total"][-1]) == 4

@@ -6,6 +6,7 @@ the figure modules; a figure's module is imported when it is made.
 
 from __future__ import annotations
 
+import functools
 import os
 import pathlib
 import sys
@@ -33,10 +34,14 @@ def default_jobs(count: int) -> int:
 
 
 def timing_table(rows, total: float, mode: str) -> str:
-    """Return the per-figure timing table printed at the end of a run: ``rows`` of (name, seconds, files)."""
-    lines = [f"timings ({mode}):", f"  {'figure':10s} {'seconds':>8s} {'files':>6s}"]
-    lines += [f"  {name:10s} {seconds:8.1f} {files:6d}" for name, seconds, files in rows]
-    lines.append(f"  {'total':10s} {total:8.1f} {sum(r[2] for r in rows):6d}")
+    """Return the per-figure timing table printed at the end of a run: ``rows`` of (name, seconds, compile, files).
+
+    ``compile``: the part of a figure's seconds that XLA spent compiling its programs, or loading them
+    from the cache folder (:func:`_compile_clock`); the rest is tracing, computing and drawing.
+    """
+    lines = [f"timings ({mode}):", f"  {'figure':10s} {'seconds':>8s} {'compile':>8s} {'files':>6s}"]
+    lines += [f"  {name:10s} {seconds:8.1f} {compile_s:8.1f} {files:6d}" for name, seconds, compile_s, files in rows]
+    lines.append(f"  {'total':10s} {total:8.1f} {'':>8s} {sum(r[3] for r in rows):6d}")
     return "\n".join(lines)
 
 
@@ -89,7 +94,7 @@ def run(names, out: str, quick: bool, fmt: str, stream=None, jobs: int | None = 
         finally:
             _common.STREAM = previous
     written = [p for name in names for p in made[name][0]]
-    timings = [(name, made[name][1], len(made[name][0])) for name in names]
+    timings = [(name, made[name][1], made[name][2], len(made[name][0])) for name in names]
     total = time.perf_counter() - start
     workers = f", {jobs} processes" if jobs > 1 else ""
     print(f"wedgejax figures: {len(names)} figure(s), {len(written)} file(s) in {out_dir} ({total:.1f} s{workers})",
@@ -103,13 +108,34 @@ def _mode(quick: bool) -> str:
 
 
 def _make(name: str, out_dir: pathlib.Path, quick: bool, fmt: str):
-    """Return ``(paths, seconds)``: figure ``name`` made into ``out_dir``."""
-    t0 = time.perf_counter()
+    """Return ``(paths, seconds, compile seconds)``: figure ``name`` made into ``out_dir`` (:func:`timing_table`)."""
+    clock = _compile_clock()
+    t0, c0 = time.perf_counter(), clock[0]
     paths = load(name).make(out_dir, quick, fmt)
-    return paths, time.perf_counter() - t0
+    return paths, time.perf_counter() - t0, clock[0] - c0
 
 
-def _report_done(name, paths, seconds, done, total, stream) -> None:
+@functools.cache
+def _compile_clock() -> list:
+    """Return ``[seconds]``: the time XLA has spent compiling (or loading from the cache) in this process so far.
+
+    A listener of JAX's monitoring events adds the duration of each backend compilation (JAX's event
+    ``/jax/core/compile/backend_compile_duration``, the one its compile log reports); one per process,
+    registered on the first call. Tracing is not counted: nested traces would be counted twice.
+    """
+    import jax
+
+    total = [0.0]
+
+    def listen(event: str, duration: float, **_) -> None:
+        if event == "/jax/core/compile/backend_compile_duration":
+            total[0] += duration
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    return total
+
+
+def _report_done(name, paths, seconds, compile_s, done, total, stream) -> None:
     shown = ", ".join(str(p) for p in paths)
     print(f"{bar(done, total)} {name}: done in {seconds:.1f} s -> {shown}", file=stream, flush=True)
 
@@ -133,11 +159,11 @@ def _worker_make(name: str, out_dir: pathlib.Path, quick: bool, fmt: str):
 
 
 def _run_parallel(names, out_dir: pathlib.Path, quick: bool, fmt: str, stream, jobs: int) -> dict:
-    """Return ``{name: (paths, seconds)}``, the figures made by ``jobs`` worker processes, longest first.
+    """Return ``{name: (paths, seconds, compile seconds)}``: the figures made by ``jobs`` worker processes.
 
-    Workers are started fresh (``spawn``: JAX cannot be forked once started) and prepared as the
-    command line is (:func:`_worker_start`); they share the cache folder, so a program one of them
-    compiled is loaded by the others.
+    The longest figures go first. Workers are started fresh (``spawn``: JAX cannot be forked once
+    started) and prepared as the command line is (:func:`_worker_start`); they share the cache
+    folder, so a program one of them compiled is loaded by the others.
     """
     import concurrent.futures as cf
     import multiprocessing
