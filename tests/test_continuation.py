@@ -159,16 +159,24 @@ def test_cli_trace_bad_input(capsys, argv, message):
     assert code == 2 and err.count("\n") == 1 and message in err
 
 
-def test_planes_traced_together_are_the_planes_traced_alone(traced):
+PLANES_KW = dict(x="theta", x_range=X_RANGE, y="amplitude", y_range=Y_RANGE, coarse=(12, 12))
+
+
+@pytest.fixture(scope="module")
+def together():
+    """The planes e = 0.5 and e = 0.8 traced together (trace_planes)."""
+    return trace_planes("rotational", 1, 1, fixed=[{"e": 0.5}, {"e": 0.8}], **PLANES_KW)
+
+
+def test_planes_traced_together_are_the_planes_traced_alone(traced, together):
     """trace_planes (one kernel call per step for all planes, a frame per point) finds each plane's curves.
 
     The reference for e = 0.5 is the module's plane traced alone; e = 0.8 is traced alone here.
     The curves agree in type and stop reasons, and each point of one lies on the other's polyline
     to 1e-12 of the plane (a curve can take one more corrector step beside another plane's).
     """
-    kw = dict(x="theta", x_range=X_RANGE, y="amplitude", y_range=Y_RANGE, coarse=(12, 12))
+    kw = PLANES_KW
     alone = [traced, trace_plane("rotational", 1, 1, fixed={"e": 0.8}, **kw)]
-    together = trace_planes("rotational", 1, 1, fixed=[{"e": 0.5}, {"e": 0.8}], **kw)
     assert len(together) == 2
     for a, b in zip(alone, together):
         assert len(a.curves) == len(b.curves) > 0
@@ -181,3 +189,42 @@ def test_planes_traced_together_are_the_planes_traced_alone(traced):
     assert trace_planes("rotational", 1, 1, fixed=[], **kw) == []
     with pytest.raises(ValueError, match="fixed"):
         trace_planes("rotational", 1, 1, fixed=[{"e": 0.5}, {"theta": 0.5}], **kw)
+
+
+def test_cli_trace_of_several_planes_reports_each_plane(tmp_path, capsys, together):
+    """``wedgejax trace --e 0.5,0.8``: {"planes": [...]}, each the single-plane report of trace_planes' plane."""
+    import json
+
+    from wedgejax.cli import main
+
+    out = tmp_path / "planes.json"
+    code = main(["trace", "--e", "0.5,0.8", "--x-range", "5:60", "--y-range", "1:40", "--coarse", "12x12",
+                 "--out", str(out)])
+    text = capsys.readouterr().out
+    assert code == 0 and "at e = 0.5" in text and "at e = 0.8" in text
+    data = json.loads(out.read_text())
+    assert [p["parameters"]["e"] for p in data["planes"]] == [0.5, 0.8]
+    for plane, ref in zip(data["planes"], together):
+        assert plane["x"] == {"name": "theta", "unit": "deg", "range": [5.0, 60.0]}
+        assert [c["type"] for c in plane["curves"]] == [c.type for c in ref.curves]
+        for c, r in zip(plane["curves"], ref.curves):
+            np.testing.assert_allclose(c["points"], np.rad2deg(r.points), rtol=1e-9)
+        assert [c["type"] for c in plane["codim2"]] == [c["type"] for c in ref.codim2]
+    # One value keeps the single-plane report; a bad value among several is named.
+    assert main(["trace", "--e", "0.5,1.5", "--coarse", "4x4"]) == 2
+    assert "e = 1.5" in capsys.readouterr().err
+
+
+def test_singular_newton_rows_fail_alone():
+    """A singular 2 x 2 system of the codimension-two Newton (found by the hostile CLI test, --n 3 on a
+    3 x 3 seeding grid, where numpy.linalg.solve raised for the whole batch) is a NaN step of its row."""
+    from wedgejax.continuation import _solve_rows
+
+    a = np.array([[[2.0, 1.0], [1.0, 3.0]], [[1.0, 2.0], [2.0, 4.0]], [[np.nan, 0.0], [0.0, 1.0]],
+                  [[0.0, 1.0], [1.0, 0.0]]])
+    r = np.array([[1.0, 2.0], [1.0, 1.0], [1.0, 1.0], [3.0, 4.0]])
+    dx = _solve_rows(a, r)
+    np.testing.assert_allclose(dx[0], [0.2, 0.6], rtol=1e-15)  # (3 - 2, 4 - 1) / 5
+    np.testing.assert_array_equal(dx[3], [4.0, 3.0])
+    assert np.all(np.isnan(dx[1])) and np.all(np.isnan(dx[2]))
+    assert _solve_rows(np.zeros((0, 2, 2)), np.zeros((0, 2))).shape == (0, 2)

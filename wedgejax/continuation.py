@@ -37,6 +37,7 @@ the plane); curves are returned in the package's units.
 
 from __future__ import annotations
 
+import contextlib
 from typing import NamedTuple
 
 import numpy as np
@@ -324,13 +325,29 @@ def _locate_codim2(model, n, m, frame: Frame, p, q, k, j, iterations: int = 10):
     x = x0.copy()
     for _ in range(iterations):
         r, a = system(x)
-        with np.errstate(all="ignore"):
-            dx = np.linalg.solve(a, r[..., None])[..., 0] if np.all(np.isfinite(a)) else np.full_like(x, np.nan)
+        dx = _solve_rows(a, r)
         x = np.where(np.all(np.isfinite(dx), -1, keepdims=True), x - dx, x)
     r, _ = system(x)
     ok = np.all(np.isfinite(r), -1) & (np.max(np.abs(r), -1) < 1e-9) & (
         np.linalg.norm(x - x0, axis=-1) <= 2.0 * np.linalg.norm(q - p, axis=-1) + 1e-12)
     return np.where(ok[:, None], x, x0), ok
+
+
+def _solve_rows(a: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Return ``a[i]^-1 r[i]`` for each row's 2 x 2 system; NaN on a row that is singular or not finite.
+
+    A singular Newton system (a zero gradient, two parallel ones) is a failed step of that row, not
+    an error of the trace: the row keeps its point, and the others go on.
+    """
+    dx = np.full(r.shape, np.nan)
+    rows = np.flatnonzero(np.all(np.isfinite(a), (-2, -1)) & np.all(np.isfinite(r), -1))
+    try:
+        dx[rows] = np.linalg.solve(a[rows], r[rows][..., None])[..., 0]
+    except np.linalg.LinAlgError:  # a singular row among them: solve them one by one
+        for i in rows:
+            with contextlib.suppress(np.linalg.LinAlgError):
+                dx[i] = np.linalg.solve(a[i], r[i])
+    return dx
 
 
 def _codim2_type(k: int, j: int, q: float) -> str:

@@ -56,39 +56,57 @@ def trace_report(result, model: str, n: int, m: int, fixed: dict, omega: float, 
     }
 
 
+def _planes(args, third: str) -> list[str]:
+    """Return the typed value(s) of the plane's third parameter: several, separated by commas, trace several planes."""
+    text = str(getattr(args, third))
+    return [t.strip() for t in text.split(",")] if "," in text else [text]
+
+
 def _run(args) -> int:
     if args.x not in PARAMS or args.y not in PARAMS or args.x == args.y:
         raise UserError(f"--x {args.x} --y {args.y}: choose two different of {', '.join(PARAMS)}")
     check_varying(args, [args.x, args.y], "--x-range and --y-range")
-    fixed = fixed_values(args)
+    third = [p for p in PARAMS if p not in (args.x, args.y)][0]
+    values = _planes(args, third)
+    planes = []  # the fixed values (CLI units) of each plane, each checked as a single plane's would be
+    for text in values:
+        setattr(args, third, text)
+        planes.append(fixed_values(args))
     ranges = {args.x: parse_interval(args.x_range or default_range(args.model, args.x), "x-range"),
               args.y: parse_interval(args.y_range or default_range(args.model, args.y), "y-range")}
-    check_ranges(args, fixed, ranges)
+    for fixed in planes:
+        check_ranges(args, fixed, ranges)
     if not 10 <= args.max_points <= 100_000:
         raise UserError(f"--max-points {args.max_points}: need 10 to 100000")
     coarse = _coarse(args.coarse)
     out = check_output(args.out) if args.out else None
-    from ..continuation import trace_plane
+    from ..continuation import trace_planes
 
-    third = [p for p in PARAMS if p not in (args.x, args.y)][0]
-    result = trace_plane(
+    # Several values of the third parameter: the planes are traced together (one kernel call per step).
+    results = trace_planes(
         args.model, args.n, args.m, x=args.x, y=args.y,
         x_range=tuple(float(to_internal(args.model, args.x, v)) for v in ranges[args.x]),
         y_range=tuple(float(to_internal(args.model, args.y, v)) for v in ranges[args.y]),
-        fixed={third: float(to_internal(args.model, third, fixed[third]))}, coarse=coarse,
+        fixed=[{third: float(to_internal(args.model, third, f[third]))} for f in planes], coarse=coarse,
         omega=args.omega, g=args.g, max_points=args.max_points)
-    report = trace_report(result, args.model, args.n, args.m, fixed, args.omega, args.g, ranges)
+    reports = [trace_report(r, args.model, args.n, args.m, f, args.omega, args.g, ranges)
+               for r, f in zip(results, planes)]
+    report = reports[0] if len(values) == 1 else {"planes": reports}
     if out:
         with atomic_output(out) as tmp:
             tmp.write_text(json.dumps(report, indent=1))
     if args.json or not out:
         print(json.dumps(report, indent=1))
         return 0
-    print(f"{len(report['curves'])} curves traced in ({args.x}, {args.y}), written to {args.out}")
-    for c in report["curves"]:
-        print(f"  {c['type']:<15} {len(c['points']):4d} points, ends: {c['stop_reasons'][0]}, {c['stop_reasons'][1]}")
-    for c in report["codim2"]:
-        print(f"  codim 2: {c['type']} at ({c['point'][0]:.8g}, {c['point'][1]:.8g}) on a {c['curve_type']} curve")
+    for fixed, rep in zip(planes, reports):
+        where = f" at {third} = {fixed[third]:g}" if len(values) > 1 else ""
+        print(f"{len(rep['curves'])} curves traced in ({args.x}, {args.y}){where}, written to {args.out}")
+        for c in rep["curves"]:
+            print(f"  {c['type']:<15} {len(c['points']):4d} points, ends: {c['stop_reasons'][0]}, "
+                  f"{c['stop_reasons'][1]}")
+        for c in rep["codim2"]:
+            print(f"  codim 2: {c['type']} at ({c['point'][0]:.8g}, {c['point'][1]:.8g}) on a {c['curve_type']} "
+                  "curve")
     return 0
 
 
@@ -97,7 +115,9 @@ def register(subparsers) -> None:
         "trace", help="trace stability boundaries through a parameter plane (pseudo-arclength)",
         description="Trace the fold, flip, Neimark-Sacker and existence curves of an orbit in a plane of two of "
         "theta, e, amplitude, and report codimension-two points. The two varying parameters' --theta/--e/"
-        "--amplitude are replaced by --x-range and --y-range.")
+        "--amplitude are replaced by --x-range and --y-range. The third may take several values separated by "
+        "commas (e.g. --e 0.3,0.5,0.9): those planes are traced together, and the JSON is {\"planes\": [...]}, "
+        "one single-plane report each.")
     add_model_arguments(p)
     p.add_argument("--x", default="theta", help="horizontal parameter: theta, e or amplitude")
     p.add_argument("--x-range", help="LO:HI of x, deg for theta and rotational amplitudes, m for linear ones "
