@@ -228,3 +228,21 @@ def test_singular_newton_rows_fail_alone():
     np.testing.assert_array_equal(dx[3], [4.0, 3.0])
     assert np.all(np.isnan(dx[1])) and np.all(np.isnan(dx[2]))
     assert _solve_rows(np.zeros((0, 2, 2)), np.zeros((0, 2))).shape == (0, 2)
+
+
+def test_resonance_monitor_is_nan_without_a_warning_where_the_orbit_is_missing():
+    """A missing orbit (NaN polynomial) or p'(w) = 0 gives a NaN monitor and no RuntimeWarning for the user."""
+    import warnings
+
+    from wedgejax.continuation import _resonance
+
+    # Rows: z^2 + 1 (the pair +-i: G = 0 at angle pi/2), a missing orbit, and the pair at angle
+    # phi = pi/2 - 0.01, where G is about sin(pi/2 - phi) = sin(0.01) (the monitor's design).
+    phi = np.pi / 2 - 0.01
+    poly = np.array([[1.0, 0.0, 1.0], [np.nan, np.nan, np.nan], [1.0, -2.0 * np.cos(phi), 1.0]])
+    dpoly = np.zeros((3, 3, 2))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        g, dg = _resonance(poly, dpoly, np.pi / 2)
+    assert g[0] == pytest.approx(0.0, abs=1e-15) and np.isnan(g[1]) and np.all(np.isfinite(dg[[0, 2]]))
+    assert g[2] == pytest.approx(np.sin(0.01), rel=1e-3)

@@ -292,10 +292,13 @@ def _resonance(poly: np.ndarray, dpoly: np.ndarray, angle: float):
     dpowers = (d - np.arange(d + 1)) * w ** np.maximum(d - np.arange(d + 1) - 1, 0)
     p = poly @ powers
     dp = poly @ dpowers
-    r = p / (1j * w * dp)
-    # d r / d poly_i = (powers_i dp - p dpowers_i) / (i w dp^2)
-    dr = (powers[None, :] * dp[:, None] - p[:, None] * dpowers[None, :]) / (1j * w * dp[:, None] ** 2)
-    return np.real(r), np.real(np.einsum("bi,bij->bj", dr, dpoly))
+    # Where the orbit is missing (a NaN polynomial) or p'(w) = 0, G is NaN: a monitor that does not
+    # change sign there (the callers test finiteness), not something to warn the user about.
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = p / (1j * w * dp)
+        # d r / d poly_i = (powers_i dp - p dpowers_i) / (i w dp^2)
+        dr = (powers[None, :] * dp[:, None] - p[:, None] * dpowers[None, :]) / (1j * w * dp[:, None] ** 2)
+        return np.real(r), np.real(np.einsum("bi,bij->bj", dr, dpoly))
 
 
 def _locate_codim2(model, n, m, frame: Frame, p, q, k, j, iterations: int = 10):
