@@ -313,26 +313,36 @@ def test_simulation_figures_build_and_back_the_papers_claims(tmp_path):
 
 
 def test_compile_clock_counts_the_xla_compilations_of_this_process():
-    """The timing table's ``compile`` column: a new program adds its compilation, a cached one nothing."""
-    import time
+    """The timing table's ``compile`` column: the clock adds what JAX reports for each compilation.
 
+    The reference is a listener of our own on the same JAX event; a cached call adds nothing.
+    """
     import jax
     import jax.numpy as jnp
 
     from wedgejax.figures.cli import _compile_clock
 
     clock = _compile_clock()
-    unique = float(time.time_ns() % 1_000_003) + 0.5  # a constant no earlier run compiled
-    f = jax.jit(lambda x: jnp.sin(x) * unique + jnp.cos(x) ** 2)
-    x = jnp.linspace(0.0, 1.0, 37)
-    c0, t0 = clock[0], time.perf_counter()
-    jax.block_until_ready(f(x))
-    wall = time.perf_counter() - t0
-    spent = clock[0] - c0
-    assert 0.0 < spent <= wall
-    c1 = clock[0]
-    jax.block_until_ready(f(x))  # compiled already: no new compilation
-    assert clock[0] == c1
+    reported = []
+
+    def listen(event, duration, **_):
+        if event == "/jax/core/compile/backend_compile_duration":
+            reported.append(duration)
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    try:
+        unique = float(np.random.default_rng().integers(1, 2**40)) + 0.5  # a program no earlier run compiled
+        f = jax.jit(lambda x: jnp.sin(x) * unique + jnp.cos(x) ** 2)
+        x = jnp.linspace(0.0, 1.0, 37)
+        c0, before = clock[0], len(reported)
+        jax.block_until_ready(f(x))
+        new = reported[before:]
+        assert len(new) >= 1 and clock[0] - c0 == pytest.approx(sum(new), rel=1e-12)
+        c1, count = clock[0], len(reported)
+        jax.block_until_ready(f(x))  # compiled already: no new compilation
+        assert clock[0] == c1 and len(reported) == count
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listen)
 
 
 def test_timing_table_has_a_compile_column_within_each_figures_seconds(tmp_path):

@@ -303,10 +303,16 @@ def _chunked(kernel, chunk: int, model, n, m, frame, *arrays):
     from .batch import apply
 
     arrays = [np.asarray(a, dtype=float) for a in arrays]
+    call = _kernel_call(kernel, model, n, m)
+    return apply(lambda *xs: call(frame, *xs), arrays, chunk=chunk)
+
+
+def _kernel_call(kernel, model: str, n: int, m: int):
+    """Return ``call(*args) = kernel(model, n, m, *args)``, through the command line's program store where it is on."""
     store = _program_store()
     if store is None:
-        return apply(lambda *xs: kernel(model, n, m, frame, *xs), arrays, chunk=chunk)
-    return apply(lambda *xs: store.call(kernel, (model, n, m), (frame, *xs)), arrays, chunk=chunk)
+        return lambda *args: kernel(model, n, m, *args)
+    return lambda *args: store.call(kernel, (model, n, m), args)
 
 
 def _program_store():
@@ -346,20 +352,11 @@ def stack_frames(frames, index) -> Frame:
 
 def differentiate_rows(model: str, n: int, m: int, frames: Frame, u) -> tuple:
     """:func:`differentiate` with a frame per point (``frames``: fields with a leading axis ``B``)."""
-    u = np.asarray(u, dtype=float).reshape(-1, 2)
-    leaves = [np.asarray(x, dtype=float) for x in frames]
-    arrays = [*leaves, u]
-    store = _program_store()
-
-    def kernel(*xs):
-        args = (Frame(*xs[:4]), xs[4])
-        if store is None:
-            return differentiate_points(model, n, m, *args)
-        return store.call(differentiate_points, (model, n, m), args)
-
     from .batch import apply
 
-    return apply(kernel, arrays, chunk=DIFF_CHUNK)
+    u = np.asarray(u, dtype=float).reshape(-1, 2)
+    call = _kernel_call(differentiate_points, model, n, m)
+    return apply(lambda *xs: call(Frame(*xs[:4]), xs[4]), [*frames, u], chunk=DIFF_CHUNK)
 
 
 def existence_edges(model: str, n: int, m: int, frame: Frame, inside, outside) -> np.ndarray:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 
 from .args import (
@@ -68,10 +69,8 @@ def _run(args) -> int:
     check_varying(args, [args.x, args.y], "--x-range and --y-range")
     third = [p for p in PARAMS if p not in (args.x, args.y)][0]
     values = _planes(args, third)
-    planes = []  # the fixed values (CLI units) of each plane, each checked as a single plane's would be
-    for text in values:
-        setattr(args, third, text)
-        planes.append(fixed_values(args))
+    # The fixed values (CLI units) of each plane, each read as a single plane's would be.
+    planes = [fixed_values(argparse.Namespace(**{**vars(args), third: text})) for text in values]
     ranges = {args.x: parse_interval(args.x_range or default_range(args.model, args.x), "x-range"),
               args.y: parse_interval(args.y_range or default_range(args.model, args.y), "y-range")}
     for fixed in planes:
