@@ -242,3 +242,13 @@ def test_cli_simulate_bad_input_is_one_line(capsys, extra, needle):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("wedgejax simulate: error:") and needle in err and "\n" not in err
+
+
+def test_cli_seed_outside_64_bits_is_refused_in_one_line(capsys):
+    """``--seed`` beyond a 64-bit integer (found by the hostile CLI test: an OverflowError) names the value."""
+    from wedgejax.cli import main
+
+    assert main(["simulate", "--impacts", "3", "--perturb", "1e-4", "--seed", "99999999999999999999"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "'99999999999999999999'" in err and "--seed" in err
+    assert main(["simulate", "--impacts", "3", "--perturb", "1e-4", "--seed", str(2**63 - 1), "--json"]) == 0

@@ -128,10 +128,23 @@ def start_state(orbit, args, start=None):
     return State.from_vector(jnp.asarray(x + size * direction)), direction
 
 
+def _seed(text: str) -> int:
+    """Return ``--seed`` as an int that ``jax.random.PRNGKey`` takes (a 64-bit signed integer)."""
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        value = None
+    if value is None or not -(2**63) <= value < 2**63:
+        raise argparse.ArgumentTypeError(f"--seed must be a whole number from -2**63 to 2**63 - 1, got {text!r}")
+    return value
+
+
 def add_start_arguments(p) -> None:
     """Add ``--perturb`` and ``--seed`` (the start's offset from the orbit)."""
     p.add_argument("--perturb", type=float, default=0.0, help=PERTURB_HELP)
-    p.add_argument("--seed", type=int, default=0, help="seed of the random perturbation direction (with --perturb)")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the random perturbation direction (with --perturb)")
 
 
 def _trajectory(start, orbit, impacts: int):
