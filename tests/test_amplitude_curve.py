@@ -31,7 +31,7 @@ ORBIT = {kind: jax.jit(jax.vmap(fn, (None, None, 0, 0, 0, None, None, 0)), stati
 DEFAULT = jax.jit(jax.vmap(ob.rotational_orbit, (None, None, 0, None, 0)), static_argnums=(0, 1))
 ALL = jax.jit(ac.all_period_two, static_argnums=(0, 1, 2), static_argnames=("max_roots",))
 FOLD = jax.jit(ac.paper_branch_fold, static_argnums=(0, 1, 2))
-TURNING = jax.jit(ac.turning_points, static_argnums=(0, 1, 2))
+TURNING = jax.jit(ac.turning_points, static_argnums=(0, 1, 2), static_argnames=("max_points",))
 STABILITY = jax.jit(orbit_stability)
 JACOBIAN = jax.jit(jacobian)
 FIND = jax.jit(jax.vmap(lambda params, seed: ob.find_orbit(params, seed, 2)))
@@ -169,6 +169,35 @@ def test_fold_of_the_amplitude_curve_is_a_fold_of_the_orbit_equations(kind):
         assert np.min(np.abs(lam - 1.0)) < 1e-6
         fd = central_difference_jacobian(lambda x: RETURN_MAP(jnp.asarray(x), orbit), x0)
         assert np.min(np.abs(np.linalg.eigvals(fd) - 1.0)) < 1e-5
+
+
+@pytest.mark.parametrize("kind, n, m", [("rotational", 2, 1), ("rotational", 3, 1), ("rotational", 5, 2),
+                                        ("linear", 3, 1)])
+def test_turning_points_are_the_extrema_of_a_dense_scan_and_no_others(kind, n, m):
+    """Every turning point of A(rho) in the identity range, and no other, against a dense scan of A(rho).
+
+    The scan evaluates (ii) through the steady state and the cosines (:func:`amplitude_of_rho`) on
+    400 000 points per piece and takes the sign changes of its differences. For n = 2m + 1 the range
+    ends at u = (2m - 1) rho = n, where A is finite (the curve crosses the period-one (n, m + 1)
+    orbit): that end is not a fold (three false turning points were reported there before).
+    """
+    k = 2 * m - 1
+    for theta in (30 * DEG, 43 * DEG, 60 * DEG):
+        dense = []
+        for j in range(max(0, k - 2), min(2 * n, k + 2)):
+            u = np.linspace(j, j + 1, 400001)[1:-1]
+            a = np.asarray(AMPLITUDE(kind, n, m, jnp.asarray(u / k), theta, 0.5))
+            d = np.sign(np.diff(a))
+            i = np.nonzero(d[:-1] != d[1:])[0]
+            dense += [(u[i1 + 1] / k, a[i1 + 1], d[i1] < 0) for i1 in i]
+        turning = TURNING(kind, n, m, theta, 0.5, max_points=8)
+        ok = np.asarray(turning.valid)
+        rho, amp, minimum = (np.asarray(v)[ok] for v in (turning.rho, turning.amplitude, turning.minimum))
+        assert rho.size == len(dense) >= 2
+        for (r, a, mn), r1, a1, mn1 in zip(dense, rho, amp, minimum):
+            assert abs(r1 - r) < 1e-5 * n and abs(a1 - a) < 1e-9 * a and mn1 == mn
+            near = np.asarray(AMPLITUDE(kind, n, m, jnp.asarray(r1 + np.array([-1e-4, 1e-4])), theta, 0.5))
+            assert np.all(a1 < near) if mn1 else np.all(a1 > near)
 
 
 def test_stable_orbit_below_the_old_arccos_edge_at_43_degrees():

@@ -66,6 +66,8 @@ KINDS = ("rotational", "linear")
 _NODES = np.concatenate([np.geomspace(1e-14, 2e-2, 14), np.linspace(0.05, 0.975, 24)])
 _ROOT_STEPS = 10
 _FOLD_STEPS = 8
+# A tabulated node is a turning point of 1/A only where it differs from a neighbour by more ulps than this.
+_TURN_ULPS = 64.0
 
 
 def tolerance(dtype) -> float:
@@ -275,6 +277,32 @@ def _inverse_amplitude(kind, n, m, c: _Curve, x, sign):
     return c.scale * weight * sign * 2.0 * half_s * half_c / jnp.sqrt(diff**2 + 4.0 * p_r * p_l * half_s**2)
 
 
+def _inverse_amplitude_reduced(kind, n, m, c: _Curve, j, f, sign):
+    """Return ``1/A`` at offset ``x = j + f`` with ``j`` an integer (a float holding one) and ``|f| <= 1/2``.
+
+    :func:`_inverse_amplitude` with the arguments of every sine reduced exactly: ``sin(pi x)``,
+    ``sin(pi x/2)`` and ``u/n - 1`` are computed from ``f`` and integers. Next to ``u = n`` with
+    ``n`` odd (``x`` an even integer) the numerator and the denominator of (ii) both vanish and
+    ``1/A`` has a finite limit (there the curve crosses the period-one (n, (n + 1)/2) orbit). From
+    ``x`` itself the sines would carry an absolute error of a few ulps of ``pi x``, a relative error
+    ``eps/|f|`` in the ratio, and the tabulated curve would show false extrema next to that point.
+    """
+    k = 2 * m - 1
+    u = (k + j) + f
+    a, b = jnp.sin(0.5 * jnp.pi * f), jnp.cos(0.5 * jnp.pi * f)
+    half = jnp.floor(0.5 * j)
+    flip = 1.0 - 2.0 * (half - 2.0 * jnp.floor(0.5 * half))  # (-1)^floor(j/2)
+    odd = j - 2.0 * half  # 0 or 1
+    # sin(pi x/2) and cos(pi x/2) for x = 2i + f and x = 2i + 1 + f.
+    half_s = flip * jnp.where(odd == 0.0, a, b)
+    half_c = flip * jnp.where(odd == 0.0, b, -a)
+    p_r = (1.0 + c.e) * (c.a2 - 1.0) * u / (2 * n) + 1.0 - c.e * c.a2
+    p_l = (1.0 + c.e) * (1.0 - c.a2) * u / (2 * n) + c.a2 - c.e
+    diff = (1.0 + c.e) * (c.a2 - 1.0) * (((k - n) + j) + f) / n  # p_r - p_l, exact in its last factor
+    weight = u * ((2 * n - k - j) - f) if kind == "rotational" else 1.0
+    return c.scale * weight * sign * 2.0 * half_s * half_c / jnp.sqrt(diff**2 + 4.0 * p_r * p_l * half_s**2)
+
+
 def _square(c: _Curve) -> Array:
     return jnp.abs(c.a2 - 1.0) <= 16.0 * jnp.finfo(c.a2.dtype).eps
 
@@ -414,29 +442,51 @@ class Turning(NamedTuple):
     valid: Array
 
 
-def _piece_curves(kind, n, m, theta, e, omega, g, dtype):
+def _over_pieces(kind, n, m, theta, e, omega, g, dtype, solve):
+    """Return ``solve(u_lo, b, t, v, ends)`` for every piece of :func:`_pieces`, stacked on a leading axis.
+
+    ``b(s)`` is ``1/A`` along the piece (``s`` in (0, 1)), ``(t, v)`` its tabulation at the nodes,
+    ``ends`` the values at ``s = 0, 1`` (0 at a pole, else the limit). The
+    pieces differ only in ``u_lo`` and the sign of ``sin(delta)``, which enter ``b`` as numbers: one
+    ``vmap`` over them, so that the compiled program holds one piece's solve, not one per piece.
+    """
     k = 2 * m - 1
     t = _all_nodes(dtype)
     c = _curve(kind, n, theta, e, omega, g)
-    out = []
-    for u_lo, _u_hi in _pieces(n, m):
-        sign = (-1.0) ** (u_lo + 1)  # sign of sin(delta) = sin(pi (u - k)) = -sin(pi u) on the piece
+    u_los = np.array([u_lo for u_lo, _ in _pieces(n, m)], dtype=float)
+    signs = -((-1.0) ** u_los)  # sign of sin(delta) = sin(pi (u - k)) = -sin(pi u) on the piece
+    # An end at u = n with n odd is no pole: 1/A has a finite limit there (the crossing with the
+    # period-one (n, (n + 1)/2) orbit), which the node next to it holds to rounding.
+    removable = np.array([[u_end == n and n % 2 == 1 for u_end in (u_lo, u_lo + 1)] for u_lo in u_los])
 
-        def b(s, u_lo=u_lo, sign=sign):
-            return _inverse_amplitude(kind, n, m, c, u_lo + s - k, sign)  # s in (0, 1) along the piece
+    def one(u_lo, sign, open_end):
+        def b(s):
+            # s in (0, 1) along the piece, x = u_lo + s - k reduced to the nearer end (s - 1 is exact).
+            upper = s > 0.5
+            return _inverse_amplitude_reduced(kind, n, m, c, jnp.where(upper, u_lo + 1.0 - k, u_lo - k),
+                                              jnp.where(upper, s - 1.0, s), sign)
 
-        out.append((u_lo, b, t, jax.vmap(b)(t)))
-    return out
+        v = jax.vmap(b)(t)
+        ends = jnp.where(open_end, jnp.stack([v[0], v[-1]]), 0.0)
+        return solve(u_lo, b, t, v, ends)
+
+    return jax.vmap(one)(jnp.asarray(u_los, dtype), jnp.asarray(signs, dtype), jnp.asarray(removable))
 
 
-def _extrema(b, t, v, max_count: int):
-    """Return the refined local extrema of ``b`` from its tabulation ``(t, v)``: ``(s, value, is_max, valid)``."""
+def _extrema(b, t, v, ends, max_count: int):
+    """Return the refined local extrema of ``b`` from its tabulation ``(t, v)``: ``(s, value, is_max, valid)``.
+
+    ``ends``: the values of ``b`` at ``s = 0`` and ``s = 1`` (see :func:`_over_pieces`). A node is an
+    extremum where the curve turns by more than rounding (:data:`_TURN_ULPS` ulps): where ``b`` is
+    flat to rounding (next to a finite end, over the geometric nodes) its last-bit wiggles are not folds.
+    """
     dtype = t.dtype
     t_ext = jnp.concatenate([jnp.zeros(1, dtype), t, jnp.ones(1, dtype)])
-    v_ext = jnp.concatenate([jnp.zeros(1, dtype), v, jnp.zeros(1, dtype)])
+    v_ext = jnp.concatenate([ends[:1], v, ends[1:]])
     left, mid, right = v_ext[:-2], v_ext[1:-1], v_ext[2:]
-    is_max = (mid >= left) & (mid > right)
-    is_min = (mid <= left) & (mid < right)
+    tol = _TURN_ULPS * jnp.finfo(dtype).eps * jnp.abs(mid)
+    is_max = (mid >= left - tol) & (mid > right + tol)
+    is_min = (mid <= left + tol) & (mid < right - tol)
     (idx,) = jnp.nonzero(is_max | is_min, size=max_count, fill_value=0)
     valid = jnp.arange(max_count) < jnp.sum(is_max | is_min)
 
@@ -468,14 +518,12 @@ def turning_points(kind: str, n: int, m: int, theta, e, omega=TWO_PI, g=STANDARD
     theta, e, omega, g = _params(theta, e, omega, g)
     dtype = jnp.result_type(theta, e, omega, g, float)
     k = 2 * m - 1
-    rhos, amps, mins, valids = [], [], [], []
-    for u_lo, b, t, v in _piece_curves(kind, n, m, theta, e, omega, g, dtype):
-        s, val, mx, ok = _extrema(b, t, v, max_points)
-        rhos.append((u_lo + s) / k)
-        amps.append(1.0 / val)
-        mins.append(mx)
-        valids.append(ok)
-    rho, amp, mn, ok = (jnp.concatenate(a) for a in (rhos, amps, mins, valids))
+
+    def piece(u_lo, b, t, v, ends):
+        s, val, mx, ok = _extrema(b, t, v, ends, max_points)
+        return (u_lo + s) / k, 1.0 / val, mx, ok
+
+    rho, amp, mn, ok = (a.reshape(-1) for a in _over_pieces(kind, n, m, theta, e, omega, g, dtype, piece))
     order = jnp.argsort(jnp.where(ok, rho, jnp.inf))[:max_points]
     ok = ok[order]
     return Turning(jnp.where(ok, rho[order], jnp.nan), jnp.where(ok, amp[order], jnp.nan), mn[order] & ok, ok)
@@ -499,12 +547,12 @@ def all_period_two(kind: str, n: int, m: int, theta, e, amplitude, omega=TWO_PI,
     dtype = jnp.result_type(theta, e, omega, g, amplitude, float)
     k = 2 * m - 1
     target = 1.0 / amplitude
-    roots, oks = [], []
-    for u_lo, b, t, v in _piece_curves(kind, n, m, theta, e, omega, g, dtype):
-        s_x, v_x, _, ok_x = _extrema(b, t, v, t.shape[0])
-        # Monotone stretches: the nodes and the refined extrema, sorted; the poles close the piece.
+
+    def piece(u_lo, b, t, v, ends):
+        s_x, v_x, _, ok_x = _extrema(b, t, v, ends, t.shape[0])
+        # Monotone stretches: the nodes and the refined extrema, sorted; the ends close the piece.
         s_all = jnp.concatenate([jnp.zeros(1, dtype), t, jnp.where(ok_x, s_x, 2.0), jnp.ones(1, dtype)])
-        v_all = jnp.concatenate([jnp.zeros(1, dtype), v, jnp.where(ok_x, v_x, 0.0), jnp.zeros(1, dtype)])
+        v_all = jnp.concatenate([ends[:1], v, jnp.where(ok_x, v_x, 0.0), ends[1:]])
         order = jnp.argsort(s_all)
         s_all, v_all = s_all[order], v_all[order]
         inside = s_all <= 1.0
@@ -524,9 +572,9 @@ def all_period_two(kind: str, n: int, m: int, theta, e, amplitude, omega=TWO_PI,
             return s, jnp.abs(amplitude * b(s) - 1.0)
 
         s, res = jax.vmap(solve)(idx)
-        roots.append((u_lo + s) / k)
-        oks.append(valid & (res <= tolerance(dtype)))
-    rho, ok = jnp.concatenate(roots), jnp.concatenate(oks)
+        return (u_lo + s) / k, valid & (res <= tolerance(dtype))
+
+    rho, ok = (a.reshape(-1) for a in _over_pieces(kind, n, m, theta, e, omega, g, dtype, piece))
     order = jnp.argsort(jnp.where(ok, rho, jnp.inf))[:max_roots]
     ok = ok[order]
     return jnp.where(ok, rho[order], jnp.nan), ok
