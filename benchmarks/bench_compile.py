@@ -118,9 +118,10 @@ def section_compilation(args) -> dict:
              + ", ".join(f"{k} {v:.2f}" for k, v in compile_ratios.items())
              + ". Warm speed, classic / default: " + ", ".join(f"{k} {v:.2f}" for k, v in run_ratios.items())
              + " (above 1: classic faster; the machine's noise is about ±20 %). The command line and the tests "
-             "compile with the classic emitters, except the sweep's block kernels, which keep XLA's default "
+             "compile with the classic emitters, except the block kernels of sweeps of more than "
+             "`wedgejax.sweep.engine.SMALL_SWEEP` points, which keep XLA's default "
              "(`wedgejax.sweep.engine._block_compiler_options`): they are where a large sweep spends its time, "
-             "and the exact model's kernel is slower with the classic ones."]
+             "and the coexistence and exact kernels run slower with the classic ones."]
     return {"rows": rows, "agreement": agreement, "notes": notes}
 
 

@@ -136,13 +136,18 @@ def test_classic_emitters_give_the_default_emitters_classes():
         assert {0, 2} <= classes, (name, classes)
 
 
-def test_block_kernels_keep_xlas_default_emitters(monkeypatch):
-    # The sweep's block kernels run faster with XLA's default emitters (benchmarks: the exact kernel
-    # 25 % slower with the classic ones): asked for explicitly wherever XLA_FLAGS chose the classic ones.
+def test_block_kernels_of_large_sweeps_keep_xlas_default_emitters(monkeypatch):
+    # The sweep's block kernels run faster with XLA's default emitters (benchmarks: the coexistence
+    # and exact kernels up to 1.7 times slower with the classic ones): asked for explicitly wherever
+    # XLA_FLAGS chose the classic ones, for a large sweep or one of unknown size. A small sweep
+    # keeps the classic ones (it is mostly compilation); its classes are compared above.
     from wedgejax.sweep import engine
 
     monkeypatch.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=1 " + compiler.FLAG)
     assert engine._block_compiler_options() == {compiler.NAME: True}
+    assert engine._block_compiler_options("cpu", engine.SMALL_SWEEP + 1) == {compiler.NAME: True}
+    assert engine._block_compiler_options("cpu", engine.SMALL_SWEEP) is None
     assert engine._block_compiler_options("gpu") is None  # an XLA:CPU option: not given to other backends
     monkeypatch.delenv("XLA_FLAGS")
     assert engine._block_compiler_options() is None  # an XLA that may not know the option is not asked
+    assert engine._block_compiler_options("cpu", 10**7) is None

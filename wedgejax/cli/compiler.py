@@ -5,9 +5,10 @@ default. Its classic elemental emitters, ``--xla_cpu_use_fusion_emitters=false``
 package's per-point programs (``analyse`` under ``vmap``: boundaries, figures, continuation) in about
 half the time and run them as fast (``python benchmarks/run.py --only compilation``, the table in
 benchmarks/README.md): most of a first command-line call, of ``wedgejax figures`` and of the test
-suite is compilation. The sweep's block kernels keep the default emitters
-(:func:`wedgejax.sweep.engine._block_compiler_options`): the exact model's runs 25 % slower with
-the classic ones, and a large sweep spends its time there. Both emitters implement the same IEEE
+suite is compilation. The block kernels of a large sweep keep the default emitters
+(:func:`wedgejax.sweep.engine._block_compiler_options`): the coexistence counts' and the exact
+model's run up to 1.7 times slower with the classic ones, and a large sweep spends its time there;
+those of a small sweep (:data:`wedgejax.sweep.engine.SMALL_SWEEP` points) do not. Both emitters implement the same IEEE
 arithmetic, but not the same instruction sequences: a spectral radius can differ in its last bits,
 and the classes are the same (tests/test_compiler.py compares the two).
 

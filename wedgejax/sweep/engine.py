@@ -392,24 +392,39 @@ class _BlockProgram(NamedTuple):
     working_bytes: int
 
 
-def _block_compiler_options(platform: str = "cpu") -> dict | None:
-    """XLA's default CPU emitters for the block kernels, also where ``XLA_FLAGS`` chose the classic ones.
+#: A sweep of at most this many points compiles its block kernel with the classic CPU emitters: there
+#: compilation is most of the sweep (2-3 s saved a kernel), and running slower costs less than that.
+SMALL_SWEEP = 32768
+
+
+def _block_compiler_options(platform: str = "cpu", points: int | None = None) -> dict | None:
+    """XLA's default CPU emitters for the block kernels of large sweeps, also where ``XLA_FLAGS`` chose the classic ones.
 
     The command line and the tests compile with XLA's classic CPU emitters (:mod:`wedgejax.cli.compiler`:
-    half the compile time of the per-point programs), but the exact model's block kernel runs 25 %
-    slower with them (``python benchmarks/run.py --only compilation``), and the block kernels are where
-    a large sweep spends its time: they keep the default. Only where ``XLA_FLAGS`` names the flag, so
-    an XLA that does not know the option is never asked for it; and only for CPU devices (the option
-    is XLA:CPU's; other backends get no options).
+    half the compile time of the per-point programs), but the block kernels of the coexistence
+    counts and of the exact model run up to 1.7 times slower with them
+    (``python benchmarks/run.py --only compilation``), and the block kernels are where a large sweep
+    spends its time: a sweep of more than :data:`SMALL_SWEEP` ``points`` (or of an unknown size)
+    keeps the default emitters. A small one (a quick figure, a test, a zoom of the explorer)
+    compiles 2-3 s faster with the classic ones and keeps them: the same classes
+    (tests/test_compiler.py), a spectral radius that may differ in its last bits. Only where
+    ``XLA_FLAGS`` names the flag, so an XLA that does not know the option is never asked for it;
+    and only for CPU devices (the option is XLA:CPU's; other backends get no options).
     """
     from ..cli.compiler import NAME
 
+    if points is not None and points <= SMALL_SWEEP:
+        return None
     return {NAME: True} if platform == "cpu" and NAME in os.environ.get("XLA_FLAGS", "") else None
 
 
 @functools.lru_cache(maxsize=32)
-def _block_program(kernel: Callable, rows: int, cols: int, n_constants: int, devices: tuple, dtype) -> _BlockProgram:
-    """Compile ``kernel(theta[rows], e, amplitude[cols], *constants)`` for each device (cached)."""
+def _block_program(kernel: Callable, rows: int, cols: int, n_constants: int, devices: tuple, dtype,
+                   points: int | None = None) -> _BlockProgram:
+    """Compile ``kernel(theta[rows], e, amplitude[cols], *constants)`` for each device (cached).
+
+    ``points``: the size of the whole sweep, which chooses the emitters (:func:`_block_compiler_options`).
+    """
     t0 = time.perf_counter()
     lower = getattr(kernel, "lower", None)
 
@@ -418,7 +433,7 @@ def _block_program(kernel: Callable, rows: int, cols: int, n_constants: int, dev
         args = [jax.ShapeDtypeStruct((rows,), dtype, sharding=where), jax.ShapeDtypeStruct((), dtype, sharding=where),
                 jax.ShapeDtypeStruct((cols,), dtype, sharding=where)]
         args += [jax.ShapeDtypeStruct((), dtype, sharding=where)] * n_constants
-        return lower(*args).compile(_block_compiler_options(device.platform))
+        return lower(*args).compile(_block_compiler_options(device.platform, points))
 
     if lower is None:  # not a jax.jit function: called as it is (compiled on its first call)
         return _BlockProgram(tuple(kernel for _ in devices), 0.0, 0)
@@ -497,7 +512,7 @@ def map_blocks(kernel: Callable, theta, e, amplitude, constants=(), *, chunk_siz
     if memory_check:
         _store.check_memory(grid.total, per_point)
     misses = _block_program.cache_info().misses
-    prog = _block_program(kernel, grid.rows, grid.cols, n_constants, devices, dtype)
+    prog = _block_program(kernel, grid.rows, grid.cols, n_constants, devices, dtype, grid.total)
     compile_seconds = prog.compile_seconds if _block_program.cache_info().misses > misses else 0.0
     working = prog.working_bytes * (len(devices) if devices[0].platform == "cpu" else 1)
     if memory_check:
