@@ -27,7 +27,7 @@ from jax import Array
 from . import registry
 from .multipliers import Multipliers, orbit_stability
 from .orbits import Orbit
-from .params import STANDARD_GRAVITY, TWO_PI
+from .params import STANDARD_GRAVITY, TWO_PI, strongly_typed
 from .precision import warn_if_single
 from .reasons import Reason
 
@@ -82,7 +82,8 @@ def analyse(model: str, n: int, m: int, theta, e, amplitude, omega=TWO_PI, g=STA
     if not isinstance(model, str):  # not a hashable name: traced as it is
         return _analyse(model, n, m, theta, e, amplitude, omega, g)
     warn_if_single()
-    return _analyse_jitted(model, n, m, theta, e, amplitude, omega, g)
+    # Python numbers as arrays: a float and a float64 array of one value share one compiled program.
+    return _analyse_jitted(model, n, m, *strongly_typed((theta, e, amplitude, omega, g)))
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2))

@@ -36,6 +36,7 @@ import numpy as np
 
 from .multipliers import PARABOLIC_TOLERANCE, Stability
 from .newton import wrap_angle
+from .params import StronglyTyped
 from .polynomial import reciprocal_quartic_marginal, spectral_radius_quartic
 from .reasons import Reason, first_reason
 
@@ -424,7 +425,7 @@ def atlas_kernel(model: str, n: int, m: int, *, radius: bool = False, precision:
         def kernel(theta_row, e, amplitude_row, omega, g):
             return f64_block(jnp.asarray(theta_row)[:, None], e, jnp.asarray(amplitude_row)[None, :], omega, g)
 
-        return kernel
+        return StronglyTyped(kernel)
 
     @jax.jit
     def mixed(theta_row, e, amplitude_row, omega, g):
@@ -446,7 +447,7 @@ def atlas_kernel(model: str, n: int, m: int, *, radius: bool = False, precision:
         res["recomputed"] = flags.reshape(nt, na)
         return res
 
-    return mixed
+    return StronglyTyped(mixed)
 
 
 @functools.cache

@@ -37,7 +37,7 @@ from . import exact as ex
 from .kernels import _char_poly, _quartic_class, _recompute, _stored
 from .newton import wrap_angle
 from .orbits import rotational_orbit
-from .params import State
+from .params import State, StronglyTyped
 from .reasons import Reason
 
 # The tolerance of the plain path's Newton (exact.exact_orbit_from_seed's default).
@@ -212,7 +212,7 @@ def atlas_kernel(model: str, n: int, m: int, *, radius: bool = False, precision:
         res["recomputed"] = flags.reshape(nt, na)
         return res
 
-    return kernel
+    return StronglyTyped(kernel)
 
 
 def point_function(model: str, n: int, m: int, *, radius: bool = True) -> Callable | None:

@@ -38,6 +38,7 @@ import jax.numpy as jnp
 from . import amplitude_curve as ac
 from .kernels import _char_poly, _flight, _quartic_class, _stored
 from .orbits import _phase_mismatch, rotational_phases
+from .params import StronglyTyped
 from .reasons import Reason, first_reason
 from .steady import steady_state
 
@@ -311,7 +312,7 @@ def atlas_kernel(model: str, n: int, m: int, *, radius: bool = False, precision:
         e, omega, g = (jnp.asarray(x).astype(jnp.float64) for x in (e, omega, g))
         return _block(n, m, theta_row, e, amplitude_row, omega, g, radius=radius)
 
-    return kernel
+    return StronglyTyped(kernel)
 
 
 @functools.cache

@@ -19,10 +19,13 @@ The exact rotational wedge is :class:`wedgejax.exact.ExactWedge`; a user's own m
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import ClassVar, NamedTuple
 
+import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
 from .flight import fly
@@ -379,6 +382,46 @@ class BouncingBall(_BallFields, Model):
 def as_array(x) -> Array:
     """Return ``x`` as a floating JAX array of the default float dtype."""
     return jnp.asarray(x, dtype=jnp.result_type(float))
+
+
+def strongly_typed(args: tuple) -> tuple:
+    """Return ``args`` with each Python number (and weakly typed JAX scalar) as an array of the dtype it computes in.
+
+    A jitted function compiles once per argument signature, and the signature tells a Python
+    float (weakly typed) from a float64 array: ``kernel(theta, 0.5, ...)`` and then
+    ``kernel(theta, np.float64(0.5), ...)`` would compile the same program twice. The dtype is
+    the one JAX's promotion gives the weak numbers among the other arguments
+    (:func:`jax.numpy.result_type` of them all: float64 for Python floats alone under x64, float32
+    beside float32 arrays), so no value and no promotion changes. NumPy scalars, arrays and
+    tracers pass through as they are.
+    """
+    def weak(a):
+        return type(a) in (int, float) or (isinstance(a, jax.Array) and not isinstance(a, jax.core.Tracer)
+                                            and a.weak_type)
+
+    if not any(weak(a) for a in args):
+        return tuple(args)
+    dtype = jnp.result_type(*args)
+    # A Python number becomes what a NumPy scalar of that dtype is to jit: one cache entry for both.
+    return tuple((np.asarray(a, dtype) if type(a) in (int, float) else jnp.asarray(a, dtype)) if weak(a) else a
+                 for a in args)
+
+
+class StronglyTyped:
+    """A jitted function called with :func:`strongly_typed` arguments: one compilation per shape and dtype.
+
+    Every other attribute (``lower``, ``trace``, ...) is the jitted function's.
+    """
+
+    def __init__(self, jitted):
+        self._jitted = jitted
+        functools.update_wrapper(self, jitted)
+
+    def __call__(self, *args):
+        return self._jitted(*strongly_typed(args))
+
+    def __getattr__(self, name):
+        return getattr(self._jitted, name)
 
 
 # ----------------------------------------------------------------------------------------
