@@ -398,7 +398,7 @@ SMALL_SWEEP = 32768
 
 
 def _block_compiler_options(platform: str = "cpu", points: int | None = None) -> dict | None:
-    """XLA's default CPU emitters for the block kernels of large sweeps, also where ``XLA_FLAGS`` chose the classic ones.
+    """XLA's default CPU emitters for the block kernels of large sweeps, where ``XLA_FLAGS`` chose the classic ones.
 
     The command line and the tests compile with XLA's classic CPU emitters (:mod:`wedgejax.cli.compiler`:
     half the compile time of the per-point programs), but the block kernels of the coexistence
