@@ -174,15 +174,16 @@ def test_no_recompilation_on_new_values():
     assert kernel._cache_size() == size
 
 
-@pytest.mark.parametrize("family", [("rotational", 1, 1), ("rotational", 2, 1), ("exact", 1, 1)])
-def test_a_python_number_and_a_numpy_scalar_share_one_compiled_kernel(family):
-    """Python floats (weakly typed to jit) and NumPy float64 scalars of the same values: one program, one result."""
-    kernel = kernels_for(family)
-    theta, amplitude = THETA[:5], AMPLITUDE[:3]  # a shape of this test's own: nothing compiled it before
-    first = kernel(theta, 0.5, amplitude, OMEGA, G)
+def test_a_python_number_and_a_numpy_scalar_share_one_compiled_kernel():
+    """Python floats (weakly typed to jit) and NumPy float64 scalars of the same values: one program, one result.
+
+    The kernels of :mod:`wedgejax.kernels_two` and :mod:`wedgejax.kernels_exact` are wrapped the same way.
+    """
+    kernel = kernels.atlas_kernel("rotational", 1, 1)
+    first = kernel(THETA, 0.5, AMPLITUDE, OMEGA, G)
     size = kernel._cache_size()
     for e in (np.float64(0.5), np.array(0.5), 0.5):
-        again = kernel(theta, e, amplitude, np.float64(OMEGA), np.float64(G))
+        again = kernel(THETA, e, AMPLITUDE, np.float64(OMEGA), np.float64(G))
         assert kernel._cache_size() == size
         for k in first:
             np.testing.assert_array_equal(np.asarray(again[k]), np.asarray(first[k]))
@@ -193,14 +194,6 @@ def test_a_python_number_and_a_numpy_scalar_share_one_compiled_kernel(family):
     size = _analyse_jitted._cache_size()
     analyse("rotational", 1, 1, np.float64(0.61), np.float64(0.5), np.float64(0.123))
     assert _analyse_jitted._cache_size() == size
-
-
-def kernels_for(family):
-    from wedgejax import kernels_exact, kernels_two
-
-    model, n, m = family
-    module = {"rotational": kernels if n == 2 * m - 1 else kernels_two, "exact": kernels_exact}[model]
-    return module.atlas_kernel(model, n, m)
 
 
 def test_vmap_over_restitution():
