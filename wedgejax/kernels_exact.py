@@ -34,7 +34,7 @@ import jax
 import jax.numpy as jnp
 
 from . import exact as ex
-from .kernels import _char_poly, _quartic_class, _recompute, _stored
+from .kernels import _char_poly, _quartic_class, _recompute
 from .newton import wrap_angle
 from .orbits import rotational_orbit
 from .params import State, StronglyTyped
@@ -57,9 +57,10 @@ def _jacobian_columns(state, params, time):
     Forward mode (``jax.jvp``: exact AD, the impact time's implicit derivative included) pushed one
     stage at a time through the step's straight-line part (:func:`wedgejax.exact._impact_state` =
     :func:`~wedgejax.exact._flight_of`, :func:`~wedgejax.exact._impact_ball`,
-    :func:`~wedgejax.exact._impact_of_ball`), each stage's values and tangents stored before the
-    next reads them: XLA otherwise copies the whole chain of primal sines and cosines into the
-    fusion of each of the sixteen entries.
+    :func:`~wedgejax.exact._impact_of_ball`). XLA fuses the stages as it likes: storing each
+    stage's values before the next read them (:func:`wedgejax.kernels._stored`, here and at the
+    Jacobian's entries and the polynomial's coefficients) made the kernel 1.3-1.5 times slower on
+    this CPU (117-134 ms against 86-93 ms for the 300 x 300 benchmark grid, jax 0.10), so none is.
     """
     names = ("px", "py", "vx", "vy", "phase")  # the flight's fields that depend on the state
 
@@ -73,14 +74,12 @@ def _jacobian_columns(state, params, time):
     f0 = ex._flight_of(state, params, 0)
     dyn = flight(*primal)
     d_dyn = [jax.jvp(flight, primal, u)[1] for u in units]
-    f0, dyn, d_dyn = _stored(f0, dyn, d_dyn)
 
     def ball(*d):
         return ex._impact_ball(f0._replace(**dict(zip(names, d))), time)
 
     b = ball(*dyn)
     d_b = [jax.jvp(ball, dyn, t)[1] for t in d_dyn]
-    b, d_b = _stored(b, d_b)
 
     def impact(phase0, *bb):
         return tuple(ex._impact_of_ball(phase0, *bb, params)[0])
@@ -132,9 +131,6 @@ def _orbit_and_jacobian(n, m, theta, e, amplitude, omega, g):
     reason = jnp.where(exists, reason, seed.reason).astype(jnp.int32)
     # models.iterate masks an inadmissible step with NaN (ExactWedge.step_with_reason).
     a = [[jnp.where(bad, jnp.nan, columns[j][i]) for j in range(4)] for i in range(4)]
-    # Stored: the polynomial, the tests and the masks all read the sixteen entries (XLA would
-    # copy the whole Jacobian's chain into each of their fusions).
-    reason, a, flags = _stored(reason, a, flags)
     return reason, a, flags
 
 
@@ -146,7 +142,7 @@ def _classify(reason, a, e, *, radius):
         for x in row:
             finite_jac = finite_jac & jnp.isfinite(x)
     exists_jac = finite_jac
-    c = _stored(*_char_poly(a))  # read by the Schur-Cohn test, the e = 1 test and the roots
+    c = _char_poly(a)
     cls, rho, finite_out = _quartic_class(c, e, exists_jac, radius=radius)
     out = {} if rho is None else {"spectral_radius": rho}
     reason = jnp.where(orbit_exists & ~(finite_jac & finite_out), jnp.int32(Reason.NOT_FINITE), reason)
