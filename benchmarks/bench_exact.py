@@ -162,6 +162,9 @@ def profile(theta, amplitude, e=0.5, repeats=5) -> dict:
             for (name, _), c in zip(stages, costs)} | {"total_cpu_s": cumulative[-1]}
 
 
+KERNEL_REPEATS = 9  # warm calls of the fused kernel rows (best of them)
+
+
 def section_exact(args) -> dict:
     """Exact (1,1) atlas at e = 0.5: the fused kernel (classes; + radius; via ``sweep``) vs the plain path, one process."""
     import run as bench  # benchmarks/run.py: its timing helpers and row format
@@ -176,7 +179,8 @@ def section_exact(args) -> dict:
     rows, results = [], {}
     for radius in (False, True):
         k = kernels_exact.atlas_kernel("exact", 1, 1, radius=radius)
-        res, first, warm, cpu = bench.timed(lambda k=k: bench.run_blocks(k, theta, e, amplitude))
+        res, first, warm, cpu = bench.timed(lambda k=k: bench.run_blocks(k, theta, e, amplitude),
+                                            repeats=KERNEL_REPEATS)
         rows.append(bench.row("fused exact kernel" + (", + spectral radius" if radius else ", classes"), n, first,
                               warm, cpu, recomputed_fraction=float(np.mean(res["recomputed"]))))
         results[radius] = res
@@ -212,9 +216,11 @@ def section_exact(args) -> dict:
     block = theta[: max(1, bench.CHUNK // side)]
     prof = profile(block, amplitude, e)
     parts = ", ".join(f"{name} {100 * v['fraction']:.0f}%" for name, v in prof.items() if isinstance(v, dict))
-    notes = [f"Exact (1,1) atlas, {side} x {side} (theta 5-60 deg x A 0.5-30 deg), e = {e}; warm = best of 3 after "
-             "a first call that compiles. The plain path is the sweep with `wedgejax.sweep.family.FUSED_KERNEL = "
-             "False` (per point: Newton on the tied exact map, `jacfwd`, every root).",
+    notes = [f"Exact (1,1) atlas, {side} x {side} (theta 5-60 deg x A 0.5-30 deg), e = {e}; warm = best of "
+             f"{KERNEL_REPEATS} (the kernel's rows, about 0.1 s a call: the machine's noise is larger than that) "
+             "or of 3 (the sweeps) after a first call that compiles. The plain path is the sweep with "
+             "`wedgejax.sweep.family.FUSED_KERNEL = False` (per point: Newton on the tied exact map, `jacfwd`, "
+             "every root).",
              f"Fused vs plain, differing points: {diff}; radius NaN where the plain one is NaN except "
              f"{agreement['radius_nan_mismatch']} points, largest difference "
              f"{agreement['radius_max_abs_difference']:.2g}.",
