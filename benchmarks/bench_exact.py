@@ -162,7 +162,7 @@ def profile(theta, amplitude, e=0.5, repeats=5) -> dict:
             for (name, _), c in zip(stages, costs)} | {"total_cpu_s": cumulative[-1]}
 
 
-KERNEL_REPEATS = 9  # warm calls of the fused kernel rows (best of them)
+KERNEL_REPEATS = 9  # warm calls of the fused kernel's rows, direct and through sweep (best of them)
 
 
 def section_exact(args) -> dict:
@@ -185,10 +185,15 @@ def section_exact(args) -> dict:
                               warm, cpu, recomputed_fraction=float(np.mean(res["recomputed"]))))
         results[radius] = res
         print(bench._fmt(rows[-1]), flush=True)
-    fused_sweep, first, warm, cpu = bench.timed(lambda: sweep("exact", 1, 1, theta, e, amplitude, state=False,
-                                                              progress=False))
-    rows.append(bench.row(f"fused exact kernel via `sweep` (block mode: {fused_sweep.metadata.get('kernel', '?')})",
+    _, first, warm, cpu = bench.timed(lambda: sweep("exact", 1, 1, theta, e, amplitude, state=False,
+                                                    progress=False, radius=False), repeats=KERNEL_REPEATS)
+    rows.append(bench.row("fused exact kernel via `sweep`, classes (`radius=False`, the CLI's `--no-radius`)",
                           n, first, warm, cpu))
+    print(bench._fmt(rows[-1]), flush=True)
+    fused_sweep, first, warm, cpu = bench.timed(lambda: sweep("exact", 1, 1, theta, e, amplitude, state=False,
+                                                              progress=False), repeats=KERNEL_REPEATS)
+    rows.append(bench.row(f"fused exact kernel via `sweep`, + spectral radius (the default; block mode: "
+                          f"{fused_sweep.metadata.get('kernel', '?')})", n, first, warm, cpu))
     print(bench._fmt(rows[-1]), flush=True)
     saved = family.FUSED_KERNEL
     family.FUSED_KERNEL = False  # the plain path: analyse per point (Newton, jacfwd, all roots)
@@ -217,8 +222,8 @@ def section_exact(args) -> dict:
     prof = profile(block, amplitude, e)
     parts = ", ".join(f"{name} {100 * v['fraction']:.0f}%" for name, v in prof.items() if isinstance(v, dict))
     notes = [f"Exact (1,1) atlas, {side} x {side} (theta 5-60 deg x A 0.5-30 deg), e = {e}; warm = best of "
-             f"{KERNEL_REPEATS} (the kernel's rows, about 0.1 s a call: the machine's noise is larger than that) "
-             "or of 3 (the sweeps) after a first call that compiles. The plain path is the sweep with "
+             f"{KERNEL_REPEATS} (the fused kernel's rows, about 0.1 s a call: the machine's noise is larger than "
+             "that) or of 3 (the plain path) after a first call that compiles. The plain path is the sweep with "
              "`wedgejax.sweep.family.FUSED_KERNEL = False` (per point: Newton on the tied exact map, `jacfwd`, "
              "every root).",
              f"Fused vs plain, differing points: {diff}; radius NaN where the plain one is NaN except "
