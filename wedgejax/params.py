@@ -421,6 +421,8 @@ class StronglyTyped:
         return self._jitted(*strongly_typed(args))
 
     def __getattr__(self, name):
+        if name == "_jitted":  # not set yet (a copy or an unpickling in progress): no recursion
+            raise AttributeError(name)
         return getattr(self._jitted, name)
 
 

@@ -401,9 +401,9 @@ def _block_compiler_options(platform: str = "cpu", points: int | None = None) ->
     """XLA's default CPU emitters for the block kernels of large sweeps, where ``XLA_FLAGS`` chose the classic ones.
 
     The command line and the tests compile with XLA's classic CPU emitters (:mod:`wedgejax.cli.compiler`:
-    half the compile time of the per-point programs), but the block kernels of the coexistence
-    counts and of the exact model run up to 1.7 times slower with them
-    (``python benchmarks/run.py --only compilation``), and the block kernels are where a large sweep
+    half the compile time of the per-point programs), but the block kernels run slower with them
+    (``python benchmarks/run.py --only compilation``: the (1,1) kernel 1.5 times, the exact one 1.1
+    times; the coexistence counts' up to 1.7 times), and the block kernels are where a large sweep
     spends its time: a sweep of more than :data:`SMALL_SWEEP` ``points`` (or of an unknown size)
     keeps the default emitters. A small one (a quick figure, a test, a zoom of the explorer)
     compiles 2-3 s faster with the classic ones and keeps them: the same classes
