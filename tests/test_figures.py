@@ -345,18 +345,35 @@ def test_compile_clock_counts_the_xla_compilations_of_this_process():
         jax.monitoring.unregister_event_duration_listener(listen)
 
 
-def test_timing_table_has_a_compile_column_within_each_figures_seconds(tmp_path):
+def test_timing_table_has_a_compile_column_from_the_compile_clock(tmp_path, monkeypatch):
+    """The table's columns, and its compile column is what the clock added while each figure was made.
+
+    The clock is replaced by one that a stub of the figure advances by a known amount, so that no
+    measured time is compared (the clock itself is checked against JAX's events above).
+    """
     import io
+    import types
 
-    from wedgejax.figures.cli import run
+    from wedgejax.figures import cli
 
+    clock = [0.0]
+    added = {"table1": 1.5, "fig4": 3.7}
+
+    def load(name):
+        def make(out_dir, quick, fmt):
+            clock[0] += added[name]
+            return [out_dir / f"{name}.png", out_dir / f"{name}.json"]
+
+        return types.SimpleNamespace(make=make, TITLE=name)
+
+    monkeypatch.setattr(cli, "_compile_clock", lambda: clock)
+    monkeypatch.setattr(cli, "load", load)
     stream = io.StringIO()
-    run(["table1", "fig4"], str(tmp_path), True, "png", stream=stream, jobs=1)
+    cli.run(["table1", "fig4"], str(tmp_path), True, "png", stream=stream, jobs=1)
     table = stream.getvalue().split("timings (quick):\n")[1].splitlines()
     assert table[0].split() == ["figure", "seconds", "compile", "files"]
     rows = {r.split()[0]: r.split()[1:] for r in table[1:]}
     assert set(rows) == {"table1", "fig4", "total"}
     for name in ("table1", "fig4"):
-        seconds, compile_s, files = float(rows[name][0]), float(rows[name][1]), int(rows[name][2])
-        assert 0.0 <= compile_s <= seconds and files == 2
+        assert rows[name][1] == f"{added[name]:.1f}" and int(rows[name][2]) == 2
     assert int(rows["total"][-1]) == 4
