@@ -266,15 +266,26 @@ def _curve(kind, n, theta, e, omega, g) -> _Curve:
     return _Curve(a2, e, scale)
 
 
+def _numerators(c: _Curve, n, u):
+    """Return ``(p_r, p_l)`` of :class:`_Curve` at ``u``: the arccos numerators of (53)/(24) over ``F(u)``."""
+    p_r = (1.0 + c.e) * (c.a2 - 1.0) * u / (2 * n) + 1.0 - c.e * c.a2
+    p_l = (1.0 + c.e) * (1.0 - c.a2) * u / (2 * n) + c.a2 - c.e
+    return p_r, p_l
+
+
+def _inverse_of_parts(kind, n, c: _Curve, u, rest, half_s, half_c, diff, sign):
+    """Return ``1/A`` from ``u``, ``rest = 2n - u``, ``sin``/``cos`` of ``pi x/2`` and ``diff = p_r - p_l``."""
+    p_r, p_l = _numerators(c, n, u)
+    weight = u * rest if kind == "rotational" else 1.0
+    return c.scale * weight * sign * 2.0 * half_s * half_c / jnp.sqrt(diff**2 + 4.0 * p_r * p_l * half_s**2)
+
+
 def _inverse_amplitude(kind, n, m, c: _Curve, x, sign):
     """Return ``1/A`` at offset ``x = u - (2m - 1)``; ``sign`` is that of ``sin(pi x)`` on the piece."""
     u = (2 * m - 1) + x
-    p_r = (1.0 + c.e) * (c.a2 - 1.0) * u / (2 * n) + 1.0 - c.e * c.a2
-    p_l = (1.0 + c.e) * (1.0 - c.a2) * u / (2 * n) + c.a2 - c.e
     half_s, half_c = jnp.sin(0.5 * jnp.pi * x), jnp.cos(0.5 * jnp.pi * x)
     diff = (1.0 + c.e) * (c.a2 - 1.0) * (u / n - 1.0)  # p_r - p_l, without cancellation
-    weight = u * (2 * n - u) if kind == "rotational" else 1.0
-    return c.scale * weight * sign * 2.0 * half_s * half_c / jnp.sqrt(diff**2 + 4.0 * p_r * p_l * half_s**2)
+    return _inverse_of_parts(kind, n, c, u, 2 * n - u, half_s, half_c, diff, sign)
 
 
 def _inverse_amplitude_reduced(kind, n, m, c: _Curve, j, f, sign):
@@ -296,11 +307,8 @@ def _inverse_amplitude_reduced(kind, n, m, c: _Curve, j, f, sign):
     # sin(pi x/2) and cos(pi x/2) for x = 2i + f and x = 2i + 1 + f.
     half_s = flip * jnp.where(odd == 0.0, a, b)
     half_c = flip * jnp.where(odd == 0.0, b, -a)
-    p_r = (1.0 + c.e) * (c.a2 - 1.0) * u / (2 * n) + 1.0 - c.e * c.a2
-    p_l = (1.0 + c.e) * (1.0 - c.a2) * u / (2 * n) + c.a2 - c.e
     diff = (1.0 + c.e) * (c.a2 - 1.0) * (((k - n) + j) + f) / n  # p_r - p_l, exact in its last factor
-    weight = u * ((2 * n - k - j) - f) if kind == "rotational" else 1.0
-    return c.scale * weight * sign * 2.0 * half_s * half_c / jnp.sqrt(diff**2 + 4.0 * p_r * p_l * half_s**2)
+    return _inverse_of_parts(kind, n, c, u, (2 * n - k - j) - f, half_s, half_c, diff, sign)
 
 
 def _square(c: _Curve) -> Array:
@@ -354,8 +362,7 @@ def paper_branch(kind: str, n: int, m: int, theta, e, omega=TWO_PI, g=STANDARD_G
     c = _curve(kind, n, theta, e, omega, g)
     square = _square(c)
     u = float(2 * m - 1)
-    p_r = (1.0 + c.e) * (c.a2 - 1.0) * u / (2 * n) + 1.0 - c.e * c.a2
-    p_l = (1.0 + c.e) * (1.0 - c.a2) * u / (2 * n) + c.a2 - c.e
+    p_r, p_l = _numerators(c, n, u)
     weight = u * (2 * n - u) if kind == "rotational" else 1.0
     t_fold = jnp.where(square, 0.0, t_fold)
     b_fold = jnp.where(square, c.scale * weight / jnp.maximum(jnp.abs(p_r), jnp.abs(p_l)), b_fold)
