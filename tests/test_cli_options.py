@@ -286,9 +286,13 @@ def install_recorders(monkeypatch) -> list:
     monkeypatch.setattr(wedgejax.boundary, "find_boundaries",
                         recorder("find_boundaries", lambda *a, **k: wedgejax.boundary.BoundaryReport(
                             [], [], k["param"], k["lo"], k["hi"], 0)))
-    monkeypatch.setattr(wedgejax.continuation, "trace_plane", recorder(
-        "trace_plane", lambda *a, **k: wedgejax.continuation.TraceResult([], [], k["x"], k["y"], k["x_range"],
-                                                                        k["y_range"], 0, 0)))
+    def traced(*a, **k):
+        return wedgejax.continuation.TraceResult([], [], k["x"], k["y"], k["x_range"], k["y_range"], 0, 0)
+
+    monkeypatch.setattr(wedgejax.continuation, "trace_plane", recorder("trace_plane", traced))
+    # The command line traces its planes together: one empty result per plane.
+    monkeypatch.setattr(wedgejax.continuation, "trace_planes", recorder(
+        "trace_planes", lambda *a, **k: [traced(*a, **k) for _ in k["fixed"]]))
 
     def designed(model, n, m, *, e, theta_range, amplitude_range, **kwargs):
         return wedgejax.optimise.DesignResult(theta_range[0], amplitude_range[0], e, 0.5, 0.5, "stable", (),
