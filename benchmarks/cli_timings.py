@@ -27,6 +27,7 @@ COMMANDS = [
     "wedgejax simulate --theta 43 --e 0.5 --amplitude 7.45 --n 2 --m 1 --impacts 200 --perturb 1e-4",
     "wedgejax sweep --theta 1:89:100 --e 0.5 --amplitude 0.1:45:100",
     "wedgejax sweep --model rotational --n 2 --m 1 --no-state --theta 2:80:100 --e 0.5 --amplitude 0.05:20:100",
+    "wedgejax sweep --model exact --no-state --theta 5:60:100 --e 0.5 --amplitude 0.5:30:100",
     "wedgejax design --e 0.5 --steps 20",
 ]
 

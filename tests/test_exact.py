@@ -641,16 +641,28 @@ def test_fused_exact_kernel_equals_the_plain_path_point_for_point_under_jit_and_
 
 
 def test_fused_exact_kernel_recomputes_newtons_points_with_the_plain_path(monkeypatch):
-    """Where Newton would iterate the kernel hands the point to the plain path: forced here everywhere."""
+    """Where Newton would iterate the kernel hands the point to the plain path: forced here everywhere.
+
+    Through the sweep's block mode, which runs the kernel's two programs (``kernel.stages``): the
+    seed's pass on every block, the plain path on the blocks with a flagged point. The kernel
+    itself is the same two functions in one program (test above, where nothing is flagged).
+    """
     from wedgejax import kernels_exact as kex
+    from wedgejax.sweep.engine import map_blocks
 
     monkeypatch.setattr(kex, "NEWTON_TOLERANCE", -1.0)  # no seed converges: every admissible point flagged
     kernel = kex.atlas_kernel.__wrapped__("exact", 1, 1, radius=True)  # a fresh kernel (the cache holds the usual one)
-    out = kernel(FUSED_THETA, 0.5, FUSED_AMPLITUDE, TWO_PI, G)
+    calls = []
+    finish = kernel.stages.finish
+    kernel.stages = kernel.stages._replace(finish=lambda *a: calls.append(1) or finish(*a))
+    out, run = map_blocks(kernel, FUSED_THETA, np.array([0.5]), FUSED_AMPLITUDE, (TWO_PI, G), chunk_size=120,
+                          progress=False, memory_check=False)
+    out = {k: v[:, 0, :] for k, v in out.items()}
     want = plain_grid(0.5)
     # Every orbit that exists was flagged (its seed's flight is admissible) and solved again.
     assert np.any(out["recomputed"]) and np.all(out["recomputed"][want["exists"]])
     assert_same_as_plain(out, want, where="recomputed")
+    assert run["chunks"] > 1 and calls  # several blocks, the plain path traced for the flagged ones
 
 
 def test_exact_sweep_uses_the_fused_kernel_in_blocks_and_equals_the_plain_path():
@@ -658,8 +670,18 @@ def test_exact_sweep_uses_the_fused_kernel_in_blocks_and_equals_the_plain_path()
     time per block, gives the plain path's existence, reasons and classes."""
     from wedgejax.sweep import sweep
 
+    from wedgejax import kernels_exact as kex
+
     es = np.array([0.5, 0.9])
-    fused = sweep("exact", 1, 1, FUSED_THETA, es, FUSED_AMPLITUDE, state=False, progress=False, radius=False)
+    # No point is flagged on this grid: the plain path's program (most of the kernel) is never run.
+    kernel = kex.atlas_kernel("exact", 1, 1, radius=False)
+    stages = kernel.stages
+    kernel.stages = stages._replace(finish=None)  # called: a TypeError
+    try:
+        fused = sweep("exact", 1, 1, FUSED_THETA, es, FUSED_AMPLITUDE, state=False, progress=False, radius=False)
+    finally:
+        kernel.stages = stages
+    assert fused.run["recomputed_count"] == 0
     assert fused.metadata.get("kernel") == "atlas-blocks"
     for j, e in enumerate(es):
         want = plain_grid(float(e))

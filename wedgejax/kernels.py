@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -375,6 +376,25 @@ def _block(n, m, theta, e, amplitude, omega, g, *, radius, dtype, bounds=False):
     if bounds:
         out["robust"] = (code & 4) != 0
     return out
+
+
+class Stages(NamedTuple):
+    """A block kernel in two programs: ``first`` on every block, ``finish`` only on a block that needs it.
+
+    ``first(theta_row, e, amplitude_row, *constants) -> dict`` returns the kernel's outputs, the
+    boolean ``flag`` among them: the points that ``first`` leaves to ``finish``.
+    ``finish(theta_row, e, amplitude_row, *constants, outputs) -> dict`` returns those outputs with
+    the flagged points computed again (``flag`` unchanged). The kernel itself is
+    ``finish(*args, first(*args))`` in one program. The sweep's block mode
+    (:func:`wedgejax.sweep.engine.map_blocks`) runs ``finish`` only on blocks with a flagged
+    point, and compiles it only when one comes: where ``finish`` is a larger program than ``first``
+    and the flags are rare (the exact model's plain path: :mod:`wedgejax.kernels_exact`), most
+    sweeps never compile it.
+    """
+
+    first: Callable
+    finish: Callable
+    flag: str
 
 
 def _recompute(f64, flags, theta_flat_index, amplitude_flat_index, out, n_points):

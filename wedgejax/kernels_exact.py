@@ -34,7 +34,7 @@ import jax
 import jax.numpy as jnp
 
 from . import exact as ex
-from .kernels import _char_poly, _quartic_class, _recompute
+from .kernels import Stages, _char_poly, _quartic_class, _recompute
 from .newton import wrap_angle
 from .orbits import rotational_orbit
 from .params import State, StronglyTyped
@@ -183,6 +183,10 @@ def atlas_kernel(model: str, n: int, m: int, *, radius: bool = False, precision:
     ``radius``, ``spectral_radius`` (float64), those of :func:`wedgejax.family.analyse`; also
     ``recomputed`` (bool): the points solved again by the plain path (Newton iterates there). None
     where :func:`covers` is False or for ``precision="mixed"`` (the certified search is float64).
+
+    The kernel also carries its two programs as ``kernel.stages`` (:class:`wedgejax.kernels.Stages`):
+    the seed's pass on every point, and the plain path on the flagged ones, which the sweep runs and
+    compiles only for a block with such a point (it is most of the program: 3.7 of its 5 s of compile).
     """
     if precision not in ("float64", "mixed"):
         raise ValueError(f"precision must be 'float64' or 'mixed', not {precision!r}")
@@ -190,25 +194,39 @@ def atlas_kernel(model: str, n: int, m: int, *, radius: bool = False, precision:
         return None
     n, m = int(n), int(m)
 
-    @jax.jit
-    def kernel(theta_row, e, amplitude_row, omega, g):
-        theta_row, amplitude_row = (jnp.asarray(x).astype(jnp.float64) for x in (theta_row, amplitude_row))
-        e, omega, g = (jnp.asarray(x).astype(jnp.float64) for x in (e, omega, g))
-        nt, na = theta_row.shape[0], amplitude_row.shape[0]
+    def cast(*args):
+        return tuple(jnp.asarray(x).astype(jnp.float64) for x in args)
+
+    def first(theta_row, e, amplitude_row, omega, g):
+        theta_row, e, amplitude_row, omega, g = cast(theta_row, e, amplitude_row, omega, g)
         out, flags = _block(n, m, theta_row[:, None], e, amplitude_row[None, :], omega, g, radius=radius)
-        flat = {k: v.reshape(-1) for k, v in out.items()}
-        flags = flags.reshape(-1)
+        out["recomputed"] = flags
+        return out
+
+    def finish(theta_row, e, amplitude_row, omega, g, out):
+        # The plain path on the flagged points: most of the kernel's program (its Newton loop and
+        # jacfwd), which the sweep compiles only for a block that has such a point (kernels.Stages).
+        theta_row, e, amplitude_row, omega, g = cast(theta_row, e, amplitude_row, omega, g)
+        nt, na = theta_row.shape[0], amplitude_row.shape[0]
+        flags = out["recomputed"]
+        flat = {k: v.reshape(-1) for k, v in out.items() if k != "recomputed"}
 
         def plain(th, am):
             return _plain(n, m, th, e, am, omega, g, radius=radius)
 
-        flat = _recompute(plain, flags, lambda i: theta_row[jnp.minimum(i // na, nt - 1)],
+        flat = _recompute(plain, flags.reshape(-1), lambda i: theta_row[jnp.minimum(i // na, nt - 1)],
                           lambda i: amplitude_row[i % na], flat, nt * na)
         res = {k: v.reshape(nt, na) for k, v in flat.items()}
-        res["recomputed"] = flags.reshape(nt, na)
+        res["recomputed"] = flags
         return res
 
-    return StronglyTyped(kernel)
+    @jax.jit
+    def kernel(theta_row, e, amplitude_row, omega, g):
+        return finish(theta_row, e, amplitude_row, omega, g, first(theta_row, e, amplitude_row, omega, g))
+
+    staged = StronglyTyped(kernel)
+    staged.stages = Stages(StronglyTyped(jax.jit(first)), jax.jit(finish), "recomputed")
+    return staged
 
 
 def point_function(model: str, n: int, m: int, *, radius: bool = True) -> Callable | None:

@@ -447,6 +447,40 @@ def _block_program(kernel: Callable, rows: int, cols: int, n_constants: int, dev
     return _BlockProgram(tuple(programs), time.perf_counter() - t0, _memory(programs[0]))
 
 
+class _Finish:
+    """The ``finish`` program of a staged block kernel (:class:`wedgejax.kernels.Stages`), compiled on first use.
+
+    ``finish(i, args, outputs)`` returns the outputs of the block with arguments ``args`` on device
+    ``i`` after ``stages.finish``: one compilation per device, the first time a block needs it
+    (through the program store where the sweep has one), with the emitters of the sweep's size.
+    """
+
+    def __init__(self, stages, shapes: dict, specs: list, devices: tuple, points: int, programs, program_name):
+        self.stages, self.devices, self.points = stages, devices, points
+        self.names = list(shapes)
+        self.specs = [*specs, *(jax.ShapeDtypeStruct(shapes[k].shape, shapes[k].dtype) for k in self.names)]
+        self.programs, self.program_name = programs, program_name
+        self.compiled = {}
+        self.compile_seconds = 0.0
+
+    def _flat(self, *args):
+        count = len(args) - len(self.names)
+        return self.stages.finish(*args[:count], dict(zip(self.names, args[count:])))
+
+    def __call__(self, i: int, args: tuple, outputs: dict) -> dict:
+        if i not in self.compiled:
+            t0 = time.perf_counter()
+            fn = jax.jit(self._flat)
+            if self.programs is not None and self.program_name is not None:
+                fn = self.programs.jitted(self.program_name, self._flat, self.specs)
+            device = self.devices[i]
+            where = jax.sharding.SingleDeviceSharding(device)
+            specs = [jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=where) for s in self.specs]
+            self.compiled[i] = fn.lower(*specs).compile(_block_compiler_options(device.platform, self.points))
+            self.compile_seconds += time.perf_counter() - t0
+        return self.compiled[i](*args, *(outputs[k] for k in self.names))
+
+
 def _gather_blocks(results: dict, grid: BlockGrid, mine: list[int], index: int, count: int) -> None:
     """Fill the other processes' blocks of ``results`` (in place) from an all-gather of everyone's share."""
     from jax.experimental import multihost_utils
@@ -490,7 +524,10 @@ def map_blocks(kernel: Callable, theta, e, amplitude, constants=(), *, chunk_siz
     to the processes; ``store`` keeps completed blocks for resuming. ``programs``: a store of
     exported programs (:class:`wedgejax.cli.cache.ProgramStore`, the command line's) from which the
     kernel is loaded, by ``program_name``, instead of traced (a second call of a verb skips tracing
-    and lowering; its compilation is a hit of the persistent cache).
+    and lowering; its compilation is a hit of the persistent cache). A kernel with ``stages``
+    (:class:`wedgejax.kernels.Stages`) runs its ``first`` program on every block and its ``finish``
+    only on the blocks where the flag is set (compiled when the first such block comes): the same
+    results as the kernel itself.
     """
     dtype = jnp.result_type(float)
     devices = tuple(jax.local_devices() if devices is None else devices)
@@ -499,6 +536,12 @@ def map_blocks(kernel: Callable, theta, e, amplitude, constants=(), *, chunk_siz
     n_constants = len(constants)
     specs = [jax.ShapeDtypeStruct((grid.rows,), dtype), jax.ShapeDtypeStruct((), dtype),
              jax.ShapeDtypeStruct((grid.cols,), dtype), *[jax.ShapeDtypeStruct((), dtype)] * n_constants]
+    stages = getattr(kernel, "stages", None)  # wedgejax.kernels.Stages: its finish only where a block needs it
+    finish_name = None
+    if stages is not None:
+        kernel = stages.first
+        if program_name is not None:
+            program_name, finish_name = (*program_name, "first"), (*program_name, "finish")
     if programs is not None and program_name is not None:
         kernel = programs.jitted(program_name, kernel, specs)
     shapes = jax.eval_shape(kernel, *specs)
@@ -562,19 +605,22 @@ def map_blocks(kernel: Callable, theta, e, amplitude, constants=(), *, chunk_siz
     width = len(devices)
     groups = [todo[i:i + width] for i in range(0, len(todo), width)]
 
+    def arguments(c, i):
+        th, ev, am = grid.arguments(c)
+        return (jax.device_put(th.astype(dtype), devices[i]), jax.device_put(np.asarray(ev, dtype), devices[i]),
+                jax.device_put(am.astype(dtype), devices[i]), *placed[i])
+
     def launch(group):
-        handles = []
-        for c, device, program, consts in zip(group, devices, prog.programs, placed):
-            th, ev, am = grid.arguments(c)
-            handles.append((c, program(jax.device_put(th.astype(dtype), device),
-                                       jax.device_put(np.asarray(ev, dtype), device),
-                                       jax.device_put(am.astype(dtype), device), *consts)))
-        return handles
+        return [(c, i, program(*arguments(c, i))) for i, (c, program) in enumerate(zip(group, prog.programs))]
+
+    finish = _Finish(stages, shapes, specs, devices, grid.total, programs, finish_name)
 
     def fetch(handles):
         fetched = []
-        for c, h in handles:
+        for c, i, h in handles:
             r, _, q = grid.block_shape(c)
+            if stages is not None and np.any(np.asarray(h[stages.flag])[:r, :q]):
+                h = finish(i, arguments(c, i), h)
             fetched.append((c, {k: np.asarray(v)[:r, :q] for k, v in h.items()}))
         return fetched
 
@@ -611,7 +657,7 @@ def map_blocks(kernel: Callable, theta, e, amplitude, constants=(), *, chunk_siz
         "chunks_computed": computed,
         "chunks_loaded": loaded,
         "seconds": seconds,
-        "compile_seconds": compile_seconds,
+        "compile_seconds": compile_seconds + finish.compile_seconds,
         "points_per_second": computed_points / seconds if computed_points and seconds > 0 else float("nan"),
         "devices": [str(d) for d in devices],
         "process_index": index,
