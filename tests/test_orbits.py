@@ -78,6 +78,43 @@ def test_square_wedge_orbits_are_fixed(nm, model):
     assert_fixed(orbit)
 
 
+@pytest.mark.parametrize("model", ["linear", "rotational"])
+def test_square_orbit_with_traced_n_and_m_is_the_static_orbit(model):
+    """One compiled program per period, n and m traced (Fig. 8's kernel), against n and m as constants.
+
+    The same existence, reasons and classes; the state to a few ulps (XLA folds the constants'
+    arithmetic its own way); the spectral radius to rounding, where the square wedge's double
+    multipliers allow it (any root finder is only sqrt(eps) accurate there: tests/test_compiler.py).
+    """
+    from wedgejax.multipliers import orbit_stability
+
+    amplitude = 0.6 if model == "rotational" else 1.2
+    es = jnp.linspace(0.1, 0.95, 7)
+
+    def classes(n, m, period_one):
+        def one(e):
+            o = ob.square_orbit(n, m, e, amplitude, model=model, period_one=period_one)
+            mult = orbit_stability(o)
+            return o.state.vector(), o.flight_times, o.reason, mult.stability, mult.spectral_radius
+
+        return jax.vmap(one)(es)
+
+    traced = {p: jax.jit(lambda n, m, p=p: classes(n, m, p)) for p in (True, False)}
+    for n, m in [(3, 2), (4, 2)]:  # one of each period against its own program
+        got = [np.asarray(v) for v in traced[n == 2 * m - 1](float(n), float(m))]
+        want = [np.asarray(v) for v in jax.jit(lambda: classes(n, m, None))()]  # n, m: constants of the program
+        where = f"{model} ({n}, {m})"
+        for i in (2, 3):  # reason, stability
+            np.testing.assert_array_equal(got[i], want[i], err_msg=where)
+        for i in (0, 1):  # state, flight times
+            np.testing.assert_allclose(got[i], want[i], rtol=8 * np.finfo(float).eps, atol=1e-15, err_msg=where)
+        np.testing.assert_allclose(got[4], want[4], rtol=10 * np.sqrt(np.finfo(float).eps), err_msg=where)
+        assert np.any(want[2] == Reason.OK), where  # some orbits exist: not a comparison of NaNs
+    for n, m in [(1, 1), (2, 1)]:  # other orbits of each period: the same two programs
+        assert np.any(np.asarray(traced[n == 2 * m - 1](float(n), float(m))[2]) == Reason.OK)
+    assert traced[True]._cache_size() == traced[False]._cache_size() == 1
+
+
 def test_square_steady_state_equals_general_family_at_45_degrees():
     for n, m in [(1, 1), (2, 1), (3, 2), (4, 3)]:
         a = ob.square_steady_state(n, m, 5.0)

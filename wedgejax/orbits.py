@@ -252,10 +252,11 @@ def _solve_rho(kind, n, m, theta, e, amplitude, omega, g):
     return paper_branch_rho(kind, n, m, theta, e, amplitude, omega, g)
 
 
-def _actuated_orbit(kind: str, n: int, m: int, theta, e, amplitude, omega, g, rho):
+def _actuated_orbit(kind: str, n: int, m: int, theta, e, amplitude, omega, g, rho, period_one: bool | None = None):
     theta, e, amplitude, omega, g = map(as_array, (theta, e, amplitude, omega, g))
     phases = linear_phases if kind == "linear" else rotational_phases
-    period_one = n == 2 * m - 1
+    if period_one is None:  # else n and m may be arrays: with rho given they enter as arithmetic only
+        period_one = n == 2 * m - 1
     rho_solved = reachable = jnp.asarray(True)
     if rho is None and not period_one:
         rho, rho_solved, reachable = _solve_rho(kind, n, m, theta, e, amplitude, omega, g)
@@ -305,11 +306,17 @@ def rotational_orbit(n: int, m: int, theta, e, amplitude, omega=TWO_PI, g=STANDA
     return _actuated_orbit("rotational", n, m, theta, e, amplitude, omega, g, rho)
 
 
-def square_orbit(n: int, m: int, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY, model: str = "linear") -> Orbit:
-    """Return the (n, m) orbit of the square wedge (``theta = 45 deg``, ``rho = 1``), (37)-(42)."""
+def square_orbit(n: int, m: int, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY, model: str = "linear", *,
+                 period_one: bool | None = None) -> Orbit:
+    """Return the (n, m) orbit of the square wedge (``theta = 45 deg``, ``rho = 1``), (37)-(42).
+
+    ``period_one``: whether ``n = 2m - 1`` (the default computes it). Given, ``n`` and ``m`` may be
+    arrays, traced under ``jit``: with ``rho = 1`` they enter the orbit as arithmetic only, so one
+    compiled program serves every orbit of a period.
+    """
     e = as_array(e)
     theta = jnp.full_like(e, jnp.pi / 4)
-    return _actuated_orbit(model, n, m, theta, e, amplitude, omega, g, jnp.ones_like(e))
+    return _actuated_orbit(model, n, m, theta, e, amplitude, omega, g, jnp.ones_like(e), period_one)
 
 
 def ball_orbit(n: int, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY) -> Orbit:

@@ -232,19 +232,24 @@ def chunked(kernel, arrays, constants=(), chunk: int = CHUNK):
 
 
 @functools.cache
-def _square_kernel(model: str, n: int, m: int):
+def _square_kernel(model: str, period_one: bool):
+    """Return the compiled square-wedge kernel of the period-one or period-two orbits, ``n`` and ``m`` traced.
+
+    With ``rho = 1`` the orbit depends on ``(n, m)`` through arithmetic only (:func:`wedgejax.orbits.square_orbit`)
+    and the return map on the period alone: Fig. 8's five panels take two programs, not five.
+    """
     import jax
 
     from wedgejax.multipliers import orbit_stability
     from wedgejax.orbits import square_orbit
 
-    def point(e, amplitude, omega, g):
-        orbit = square_orbit(n, m, e, amplitude, omega, g, model=model)
+    def point(e, amplitude, n, m, omega, g):
+        orbit = square_orbit(n, m, e, amplitude, omega, g, model=model, period_one=period_one)
         mult = orbit_stability(orbit)
         exists = orbit.exists & jax.numpy.isfinite(mult.spectral_radius)
         return exists, mult.stability, mult.spectral_radius, orbit.reason
 
-    return jax.jit(jax.vmap(point, (0, 0, None, None)))
+    return jax.jit(jax.vmap(point, (0, 0, None, None, None, None)))
 
 
 def square_points(model: str, n: int, m: int, e, amplitude, omega=TWO_PI, g=G) -> Atlas:
@@ -255,7 +260,9 @@ def square_points(model: str, n: int, m: int, e, amplitude, omega=TWO_PI, g=G) -
     orbit family (e.g. (3, 1) with rho = 3, whose flight times are those of (3, 2)). ``model`` is
     ``"rotational"`` (amplitude in rad) or ``"linear"`` (the cartoon of Fig. 5, metres).
     """
-    return Atlas(*chunked(_square_kernel(model, n, m), (e, amplitude), (float(omega), float(g))))
+    n, m = int(n), int(m)
+    kernel = _square_kernel(model, n == 2 * m - 1)
+    return Atlas(*chunked(kernel, (e, amplitude), (float(n), float(m), float(omega), float(g))))
 
 
 # ----------------------------------------------------------------------------------------
