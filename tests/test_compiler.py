@@ -1,14 +1,15 @@
 """XLA's classic CPU emitters (wedgejax.cli.compiler): when the command line sets the flag; the classes do not change.
 
 The suite itself runs with the flag where this jaxlib knows it (tests/conftest.py); the last test
-computes the same atlases in a child process with XLA's default emitters and compares.
+computes atlases in the suite's process and the same atlases in a child process with XLA's default
+emitters, and compares.
 """
 
 import json
 import os
+import pathlib
 import subprocess
 import sys
-import textwrap
 
 import numpy as np
 import pytest
@@ -74,54 +75,38 @@ def test_backend_started_in_this_process():
     assert compiler._backend_started() is True
 
 
-ATLAS = """
-import json, sys
-import numpy as np
-import jax
-jax.config.update("jax_enable_x64", True)
-from wedgejax import kernels, kernels_two
-from wedgejax.family import analyse
-DEG = np.pi / 180
-out = {}
-th, am = np.linspace(5.0, 80.0, 40) * DEG, np.linspace(0.5, 60.0, 40) * DEG
-k = kernels.atlas_kernel("rotational", 1, 1, radius=True)(th, 0.5, am, 2 * np.pi, 9.81)
-out["k11"] = {f: np.asarray(k[f]).astype(float).tolist() for f in ("exists", "reason", "stability", "spectral_radius")}
-th2, am2 = np.linspace(40.0, 46.0, 30) * DEG, np.linspace(3.0, 9.0, 30) * DEG
-k = kernels_two.atlas_kernel("rotational", 2, 1, radius=True)(th2, 0.5, am2, 2 * np.pi, 9.81)
-out["k21"] = {f: np.asarray(k[f]).astype(float).tolist() for f in ("exists", "reason", "stability", "spectral_radius")}
-t, x = (v.ravel() for v in np.meshgrid(np.linspace(20.0, 60.0, 30) * DEG, np.linspace(0.005, 0.3, 30)))
-a = jax.jit(jax.vmap(lambda t, x: analyse("square", 2, 1, t, 0.8, x)))(t, x)  # Fig. 8(b)'s family
-out["square21"] = {"stability": np.asarray(a.stability).astype(float).tolist(),
-                   "spectral_radius": np.asarray(a.spectral_radius).tolist()}
-print(json.dumps(out))
-"""
-
-
 # The square wedge decouples into two equal bouncers: its multipliers come in double pairs, where
 # any root finder is only sqrt(eps) accurate (wedgejax.polynomial.polynomial_roots); simple roots
 # agree to rounding.
 RADIUS_RTOL = {"k11": 1e-12, "k21": 1e-12, "square21": 10 * np.sqrt(np.finfo(float).eps)}
 
 
-def _atlases(xla_flags: str | None) -> dict:
+def _atlases_in_a_child(xla_flags: str | None) -> dict:
     env = dict(os.environ, JAX_PLATFORMS="cpu")
     env.pop("XLA_FLAGS", None)
     if xla_flags:
         env["XLA_FLAGS"] = xla_flags
-    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(ATLAS)], env=env, capture_output=True, text=True,
-                          timeout=600)
+    script = pathlib.Path(__file__).with_name("emitter_atlases.py")
+    proc = subprocess.run([sys.executable, str(script)], env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def test_classic_emitters_give_the_default_emitters_classes():
     """Atlases of three families with XLA's default emitters and with the classic ones: the same
-    existence, reasons and classes point for point; the radius to rounding."""
-    if not compiler.flag_supported():
-        # This jaxlib lacks the flag: the command line and this suite keep XLA's defaults.
-        assert compiler.NAME not in os.environ.get("XLA_FLAGS", "")
-        return
-    default, classic = _atlases(None), _atlases(compiler.FLAG)
+    existence, reasons and classes point for point; the radius to rounding.
+
+    One side is this process, with the session's emitters (the classic ones where this jaxlib
+    knows the flag: tests/conftest.py); the other a child process with the other setting.
+    """
+    from emitter_atlases import atlases
+
+    classic_here = compiler.NAME in os.environ.get("XLA_FLAGS", "")
+    if not classic_here and not compiler.flag_supported():
+        return  # this jaxlib lacks the flag: the command line and this suite keep XLA's defaults
+    here = atlases()
+    there = _atlases_in_a_child(None if classic_here else compiler.FLAG)
+    default, classic = (there, here) if classic_here else (here, there)
     for name, want in default.items():
         got = classic[name]
         for field in ("exists", "reason", "stability"):
