@@ -251,6 +251,47 @@ def test_program_store_gives_the_kernels_answer_and_loads_it_without_tracing(tmp
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
+def test_staged_block_kernel_runs_its_second_program_only_where_a_block_is_flagged(tmp_path):
+    """A kernel with ``stages`` (wedgejax.kernels.Stages) in block mode, traced and through the program
+    store: the kernel's own results; ``finish`` runs on the flagged blocks only and is stored by its own name."""
+    import jax
+    import jax.numpy as jnp
+
+    jax.config.update("jax_enable_x64", True)
+    from wedgejax.cli.cache import ProgramStore
+    from wedgejax.kernels import Stages
+    from wedgejax.sweep.engine import map_blocks
+
+    def first(theta_row, e, amplitude_row, omega):
+        x = theta_row[:, None] * amplitude_row[None, :] + e * omega
+        return {"x": x, "flagged": x > 30.0, "finished": jnp.zeros(x.shape, bool)}
+
+    def finish(theta_row, e, amplitude_row, omega, out):  # "finished" marks the blocks it ran on
+        return {"x": jnp.where(out["flagged"], -out["x"], out["x"]), "flagged": out["flagged"],
+                "finished": jnp.ones(out["x"].shape, bool)}
+
+    @jax.jit
+    def kernel(*args):
+        return finish(*args, first(*args))
+
+    blocks = []
+    kernel.stages = Stages(jax.jit(first), lambda *a: blocks.append(1) or finish(*a), "flagged")
+    theta, e, amplitude = np.linspace(0.0, 9.0, 10), np.array([0.0, 0.5]), np.linspace(0.0, 3.0, 4)
+    # x > 30 only at e = 0.5 (x = theta A + 10 there, at most 27 at e = 0): one block of two is flagged.
+    want = [kernel(jnp.asarray(theta), ev, jnp.asarray(amplitude), 20.0) for ev in e]
+    assert not np.any(want[0]["flagged"]) and np.any(want[1]["flagged"])
+    for programs in (None, ProgramStore(tmp_path)):
+        blocks.clear()
+        out, run = map_blocks(kernel, theta, e, amplitude, (20.0,), progress=False, memory_check=False,
+                              programs=programs, program_name=None if programs is None else ("toy",))
+        for j in range(e.size):
+            for k in ("x", "flagged"):
+                np.testing.assert_array_equal(out[k][:, j, :], np.asarray(want[j][k]), err_msg=f"{k} e = {e[j]}")
+        assert run["chunks"] == 2 and len(blocks) == 1  # finish traced once, for the flagged block
+        assert not np.any(out["finished"][:, 0, :]) and np.all(out["finished"][:, 1, :])  # and run there only
+    assert len(list(tmp_path.glob("jitted-*.jaxexport"))) == 2  # first and finish, each under its name
+
+
 def test_sweep_through_the_program_store_equals_the_traced_sweep(tmp_path):
     """Block mode with its kernel loaded from the store: the atlas of the traced kernel, bit for bit,
     and a second store (a second process) builds it without tracing the kernel again."""
