@@ -195,16 +195,18 @@ class Atlas(NamedTuple):
     reason: np.ndarray
 
 
-def sweep(model: str, n: int, m: int, theta, e, amplitude, omega=TWO_PI, g=G) -> Atlas:
+def sweep(model: str, n: int, m: int, theta, e, amplitude, omega=TWO_PI, g=G, radius: bool = True) -> Atlas:
     """Return the stability atlas of the (n, m) orbit of ``model`` over the grid ``theta x e x amplitude``.
 
     :func:`wedgejax.sweep.sweep` does the work (radians and the package's units); the fields are
-    returned as NumPy arrays of shape (N_theta, N_e, N_A) (a scalar axis has length 1).
+    returned as NumPy arrays of shape (N_theta, N_e, N_A) (a scalar axis has length 1). With
+    ``radius=False`` the spectral radius is not computed (NaN): the same classes, and a kernel that
+    compiles and runs faster (no quartic roots).
     """
     from wedgejax.sweep import sweep as package_sweep
 
     theta, e, amplitude = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (theta, e, amplitude))
-    atlas = package_sweep(model, n, m, theta, e, amplitude, omega=omega, g=g, state=False)
+    atlas = package_sweep(model, n, m, theta, e, amplitude, omega=omega, g=g, state=False, radius=radius)
     shape = (theta.size, e.size, amplitude.size)
     return Atlas(*(np.asarray(getattr(atlas, k)).reshape(shape)
                    for k in ("exists", "stability", "spectral_radius", "reason")))

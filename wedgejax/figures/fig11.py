@@ -96,7 +96,7 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
         theta_deg, amp_deg = np.linspace(*THETA_RANGE, 261), np.linspace(*AMPLITUDE_RANGE, 221)
         p_theta, p_amp = np.linspace(*THETA_RANGE, 27), np.linspace(*AMPLITUDE_RANGE, 23)
     atlas = _common.sweep("rotational", N, M, np.deg2rad(theta_deg), np.asarray(RESTITUTIONS),
-                          np.deg2rad(amp_deg))
+                          np.deg2rad(amp_deg), radius=False)  # the classes only: no quartic roots
     tt, aa = np.meshgrid(p_theta, p_amp, indexing="ij")
     # The experiment's point rides along as the last point (one compiled shape for everything).
     flat_theta = np.append(tt.ravel(), EXPERIMENT[0])

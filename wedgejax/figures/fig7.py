@@ -37,7 +37,7 @@ def grids(quick: bool, a_max: float):
 def panel(n: int, m: int, theta_deg: np.ndarray, amplitude_deg: np.ndarray, restitutions=RESTITUTIONS):
     """Return the stability codes (N_theta, N_e, N_A) of the rotational (n, m) orbit."""
     atlas = _common.sweep("rotational", n, m, np.deg2rad(theta_deg), np.asarray(restitutions, float),
-                          np.deg2rad(amplitude_deg))
+                          np.deg2rad(amplitude_deg), radius=False)  # the classes only: no quartic roots
     return atlas
 
 
