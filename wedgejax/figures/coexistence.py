@@ -48,7 +48,7 @@ def make(out_dir: pathlib.Path, quick: bool, fmt: str) -> list[pathlib.Path]:
     else:
         theta_deg, amp_deg = np.linspace(*THETA_RANGE, 131), np.linspace(*AMPLITUDE_RANGE, 111)
     atlas = sweep(MODEL, N, M, np.deg2rad(theta_deg), np.asarray(RESTITUTIONS), np.deg2rad(amp_deg),
-                  state=False, progress=False, coexistence=True)
+                  state=False, progress=False, coexistence=True, radius=False)  # the classes and counts only
     cmap = ListedColormap(COLOURS)
     norm = BoundaryNorm(np.arange(-0.5, 4.5), cmap.N)
     fig, axes = plt.subplots(1, len(RESTITUTIONS), figsize=(5.2 * len(RESTITUTIONS), 4.6), sharey=True)
