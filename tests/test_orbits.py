@@ -113,6 +113,8 @@ def test_square_orbit_with_traced_n_and_m_is_the_static_orbit(model):
     for n, m in [(1, 1), (2, 1)]:  # other orbits of each period: the same two programs
         assert np.any(np.asarray(traced[n == 2 * m - 1](float(n), float(m))[2]) == Reason.OK)
     assert traced[True]._cache_size() == traced[False]._cache_size() == 1
+    with pytest.raises(ValueError, match="period_one"):
+        ob.square_orbit(2, 1, 0.5, amplitude, model=model, period_one=True)  # (2, 1) is period two
 
 
 def test_square_steady_state_equals_general_family_at_45_degrees():
