@@ -12,6 +12,7 @@ tests to be a fixed point of its map (:mod:`wedgejax.models`) to 1e-10.
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any, NamedTuple
 
 import jax.numpy as jnp
@@ -314,7 +315,8 @@ def square_orbit(n: int, m: int, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY,
     arrays, traced under ``jit``: with ``rho = 1`` they enter the orbit as arithmetic only, so one
     compiled program serves every orbit of a period.
     """
-    if period_one is not None and isinstance(n, int) and isinstance(m, int) and period_one != (n == 2 * m - 1):
+    integers = all(isinstance(k, numbers.Integral) for k in (n, m))  # not arrays: the period is known
+    if period_one is not None and integers and period_one != (n == 2 * m - 1):
         raise ValueError(f"period_one={period_one} contradicts (n, m) = ({n}, {m}): period one is n = 2m - 1")
     e = as_array(e)
     theta = jnp.full_like(e, jnp.pi / 4)
