@@ -67,11 +67,11 @@ def test_ctrl_c_ends_the_worker_processes(tmp_path):
     Interrupted while both workers make their first figure (fig7, fig8; on a loaded machine one may
     just finish), neither of the next two is made: a worker left running would take fig11 or band43
     and write its files. The command runs in its own process group, which its spawned workers join;
-    once it has exited, the group must be empty.
+    the command waits for its workers before it returns, so once it has exited no worker is left in
+    the group (multiprocessing's resource tracker may still be ending there: it is not a worker).
     """
     import os
     import signal
-    import time
 
     # Ctrl-C raises KeyboardInterrupt as in a terminal (a background shell or a test runner may have
     # it ignored, and the workers inherit the command's setting); its own session and process group.
@@ -90,15 +90,12 @@ def test_ctrl_c_ends_the_worker_processes(tmp_path):
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130 and "interrupted" in err, err
     assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(("fig11", "band43"))]
-    for _ in range(100):
-        try:
-            os.killpg(proc.pid, 0)
-        except ProcessLookupError:
-            break
-        time.sleep(0.1)
-    else:
+    listing = subprocess.run(["ps", "-A", "-o", "pgid=,args="], capture_output=True, text=True, check=True).stdout
+    group = [line.split(None, 1) for line in listing.splitlines() if line.split(None, 1)[0] == str(proc.pid)]
+    workers = [args for _, args in group if "spawn_main" in args]  # multiprocessing's spawned children
+    if workers:
         os.killpg(proc.pid, signal.SIGKILL)
-        pytest.fail("worker processes still running after the command ended")
+    assert not workers, f"worker processes still running after the command ended: {workers}"
 
 
 def test_other_formats(tmp_path):

@@ -187,15 +187,20 @@ def _run_parallel(names, out_dir: pathlib.Path, quick: bool, fmt: str, stream, j
 
 
 def _stop(pool) -> None:
-    """Cancel the figures not started and end the worker processes (a worker catches Ctrl-C and goes on)."""
+    """Cancel the figures not started and end the worker processes (a worker catches Ctrl-C and goes on).
+
+    Each worker is terminated and waited for, so that none is left running when the command returns.
+    """
+    processes = list((getattr(pool, "_processes", None) or {}).values())  # shutdown forgets them
     terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
     if terminate is not None:
         terminate()
-        return
-    processes = list((getattr(pool, "_processes", None) or {}).values())  # shutdown forgets them
-    pool.shutdown(wait=False, cancel_futures=True)
+    else:
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            process.terminate()
     for process in processes:
-        process.terminate()
+        process.join()
 
 
 def _handler(args) -> int:
