@@ -665,22 +665,17 @@ def test_fused_exact_kernel_recomputes_newtons_points_with_the_plain_path(monkey
     assert run["chunks"] > 1 and calls  # several blocks, the plain path traced for the flagged ones
 
 
-def test_exact_sweep_uses_the_fused_kernel_in_blocks_and_equals_the_plain_path():
+def test_exact_sweep_uses_the_fused_kernel_in_blocks_and_equals_the_plain_path(monkeypatch):
     """The sweep without the radius: the kernel's other program (the roots skipped), compiled ahead of
     time per block, gives the plain path's existence, reasons and classes."""
-    from wedgejax.sweep import sweep
-
     from wedgejax import kernels_exact as kex
+    from wedgejax.sweep import sweep
 
     es = np.array([0.5, 0.9])
     # No point is flagged on this grid: the plain path's program (most of the kernel) is never run.
     kernel = kex.atlas_kernel("exact", 1, 1, radius=False)
-    stages = kernel.stages
-    kernel.stages = stages._replace(finish=None)  # called: a TypeError
-    try:
-        fused = sweep("exact", 1, 1, FUSED_THETA, es, FUSED_AMPLITUDE, state=False, progress=False, radius=False)
-    finally:
-        kernel.stages = stages
+    monkeypatch.setattr(kernel, "stages", kernel.stages._replace(finish=None))  # called: a TypeError
+    fused = sweep("exact", 1, 1, FUSED_THETA, es, FUSED_AMPLITUDE, state=False, progress=False, radius=False)
     assert fused.run["recomputed_count"] == 0
     assert fused.metadata.get("kernel") == "atlas-blocks"
     for j, e in enumerate(es):

@@ -470,9 +470,8 @@ class _Finish:
     def __call__(self, i: int, args: tuple, outputs: dict) -> dict:
         if i not in self.compiled:
             t0 = time.perf_counter()
-            fn = jax.jit(self._flat)
-            if self.programs is not None and self.program_name is not None:
-                fn = self.programs.jitted(self.program_name, self._flat, self.specs)
+            stored = self.programs is not None and self.program_name is not None
+            fn = self.programs.jitted(self.program_name, self._flat, self.specs) if stored else jax.jit(self._flat)
             device = self.devices[i]
             where = jax.sharding.SingleDeviceSharding(device)
             specs = [jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=where) for s in self.specs]
