@@ -171,6 +171,27 @@ def test_fold_of_the_amplitude_curve_is_a_fold_of_the_orbit_equations(kind):
         assert np.min(np.abs(np.linalg.eigvals(fd) - 1.0)) < 1e-5
 
 
+def test_bracketed_newton_with_a_traced_direction_finds_the_root_of_either_slope():
+    """One loop whose direction is data (turning points, every root) against the cube root, as the static solves.
+
+    ``f = s (x^3 - 0.3)`` on [0, 1] increases for ``s = 1`` and decreases for ``s = -1``; both directions
+    in one vmapped call, from a start whose first Newton step leaves the bracket (bisection).
+    """
+    root = 0.3 ** (1 / 3)
+
+    def solve(sign, increasing):
+        return ac._bracketed_newton(lambda x: sign * (x**3 - 0.3), 0.0, 1.0, 0.05, 40, increasing)
+
+    signs = jnp.array([1.0, -1.0])
+    traced = np.asarray(jax.jit(jax.vmap(lambda s: solve(s, s > 0)))(signs))
+    static = [float(jax.jit(lambda: solve(1.0, True))()), float(jax.jit(lambda: solve(-1.0, False))())]
+    np.testing.assert_allclose(traced, root, rtol=4 * np.finfo(float).eps)
+    np.testing.assert_allclose(static, root, rtol=4 * np.finfo(float).eps)
+    # The wrong direction keeps the wrong half of each bracket: it does not find the root.
+    wrong = np.asarray(jax.jit(jax.vmap(lambda s: solve(s, s < 0)))(signs))
+    assert np.all(np.abs(wrong - root) > 1e-3)
+
+
 @pytest.mark.parametrize("kind, n, m", [("rotational", 2, 1), ("rotational", 3, 1), ("rotational", 5, 2),
                                         ("linear", 3, 1)])
 def test_turning_points_are_the_extrema_of_a_dense_scan_and_no_others(kind, n, m):

@@ -165,18 +165,27 @@ def phases_of_rho(kind: str, n: int, m: int, rho, theta, e, amplitude, omega=TWO
 # ----------------------------------------------------------------------------------------
 
 
-def _bracketed_newton(f, lo, hi, x0, steps: int, increasing: bool = True):
+def _bracketed_newton(f, lo, hi, x0, steps: int, increasing=True):
     """Return the zero of ``f`` in ``[lo, hi]`` (``f(lo) < 0 < f(hi)`` when ``increasing``).
 
     Newton steps that leave the current bracket (or are not finite) are replaced by bisection;
-    the bracket shrinks with the sign of ``f`` at every iterate.
+    the bracket shrinks with the sign of ``f`` at every iterate. ``increasing`` may be a traced
+    boolean: a solve whose direction depends on the data is then one loop, not two loops and a
+    choice between them (the same iterates).
     """
-    sgn = 1.0 if increasing else -1.0
+    if isinstance(increasing, bool):
+        sgn = 1.0 if increasing else -1.0
+
+        def past(fx):  # past the root: x is the bracket's new upper end
+            return sgn * fx > 0.0
+    else:
+        def past(fx):
+            return jnp.where(increasing, fx > 0.0, fx < 0.0)
 
     def body(_, c):
         x, a, b = c
         fx, dfx = jax.jvp(f, (x,), (jnp.ones_like(x),))
-        up = sgn * fx > 0.0
+        up = past(fx)
         a, b = jnp.where(up, a, x), jnp.where(up, x, b)
         xn = x - fx / dfx
         # A converged step may land an ulp outside the bracket (the compiled sign test and step
@@ -504,9 +513,8 @@ def _extrema(b, t, v, ends, max_count: int):
         lo, c, hi = t_ext[i], t_ext[i + 1], t_ext[i + 2]
         guess = _parabola_vertex(lo, c, hi, v_ext[i], v_ext[i + 1], v_ext[i + 2])
         guess = jnp.where(jnp.isfinite(guess) & (guess > lo) & (guess < hi), guess, c)
-        s_max = _bracketed_newton(slope, lo, hi, guess, 2 * _FOLD_STEPS, increasing=False)
-        s_min = _bracketed_newton(slope, lo, hi, guess, 2 * _FOLD_STEPS, increasing=True)
-        return jnp.where(mx, s_max, s_min)
+        # A maximum of b: its slope decreases through zero; a minimum: it increases.
+        return _bracketed_newton(slope, lo, hi, guess, 2 * _FOLD_STEPS, increasing=~mx)
 
     mx = is_max[idx]
     s = jax.vmap(refine)(idx, mx)
@@ -573,9 +581,7 @@ def all_period_two(kind: str, n: int, m: int, theta, e, amplitude, omega=TWO_PI,
             guess = lo + f_lo / (f_lo - f_hi) * (hi - lo)
             guess = jnp.where(jnp.isfinite(guess) & (guess > lo) & (guess < hi), guess, 0.5 * (lo + hi))
             inc = f_hi > f_lo
-            g_up = _bracketed_newton(lambda s: amplitude * b(s) - 1.0, lo, hi, guess, 4 * _ROOT_STEPS, True)
-            g_dn = _bracketed_newton(lambda s: amplitude * b(s) - 1.0, lo, hi, guess, 4 * _ROOT_STEPS, False)
-            s = jnp.where(inc, g_up, g_dn)
+            s = _bracketed_newton(lambda s: amplitude * b(s) - 1.0, lo, hi, guess, 4 * _ROOT_STEPS, inc)
             return s, jnp.abs(amplitude * b(s) - 1.0)
 
         s, res = jax.vmap(solve)(idx)
