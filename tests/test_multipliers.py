@@ -289,7 +289,10 @@ def test_iterate_composes_steps():
     orbit = ob.rotational_orbit(2, 1, 43 * DEG, 0.5, 7.45 * DEG)
     s1, t1 = rotational_step(orbit.state, orbit.params, 0)
     s2, t2 = rotational_step(s1, orbit.params, 1)
-    s, t = iterate(orbit.state, orbit.params, 2)
+    s, t = iterate(orbit.state, orbit.params, 2)  # one compiled program: equal to rounding, not bit for bit
+    np.testing.assert_allclose(np.asarray(s.vector()), np.asarray(s2.vector()), rtol=1e-13)
+    np.testing.assert_allclose(np.asarray(t), [float(t1), float(t2)], rtol=1e-13)
+    s, t = iterate.uncompiled(orbit.state, orbit.params, 2)  # operation by operation, as the steps above
     np.testing.assert_array_equal(np.asarray(s.vector()), np.asarray(s2.vector()))
     np.testing.assert_array_equal(np.asarray(t), [float(t1), float(t2)])
     b = ob.ball_orbit(2, 0.5, 0.4)

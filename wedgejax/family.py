@@ -25,6 +25,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from . import registry
+from .compiled import compiled
 from .multipliers import Multipliers, orbit_stability
 from .orbits import Orbit
 from .params import STANDARD_GRAVITY, TWO_PI, strongly_typed
@@ -40,6 +41,7 @@ def amplitude_units() -> dict[str, str]:
     return {name: registry.get(name).amplitude_unit for name in registry.names()}
 
 
+@compiled("model", "n", "m")
 def orbit_of(model: str, n: int, m: int, theta, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY) -> Orbit:
     """Return the (n, m) orbit of the family ``model`` (see the module docstring for the names)."""
     warn_if_single()

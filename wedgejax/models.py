@@ -24,6 +24,7 @@ from collections.abc import Callable
 import jax.numpy as jnp
 from jax import Array
 
+from .compiled import compiled
 from .params import BallState, BouncingBall, NormalWedge, RotationalWedge, State
 from .protocol import Model
 
@@ -84,6 +85,7 @@ def step_function(params: Model) -> Callable:
     return _step
 
 
+@compiled("k", "edge")
 def iterate(state, params: Model, k: int, edge=0):
     """Apply ``k`` impacts (alternating edges) and return ``(state, flight_times)``.
 

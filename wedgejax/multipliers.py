@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
+from .compiled import compiled
 from .models import iterate
 from .orbits import Orbit
 from .polynomial import (  # noqa: F401  (re-exported: the polynomial numerics used to live here)
@@ -97,12 +98,14 @@ def return_map(orbit: Orbit):
     return f
 
 
+@compiled()
 def jacobian(orbit: Orbit) -> Array:
     """Return the Jacobian of the orbit's ``k``-impact return map at the orbit, by ``jax.jacfwd``."""
     x0 = orbit.state.vector()[: orbit.params.active_coordinates]
     return jax.jacfwd(return_map(orbit))(x0)
 
 
+@compiled()
 def classify_jacobian(jac: Array, exists: Array, conservative: Array, unit_multiplier: Array) -> Multipliers:
     """Return multipliers, spectral radius and stability class for a Jacobian of shape ``(d, d)``.
 
@@ -157,6 +160,7 @@ def classify_jacobian(jac: Array, exists: Array, conservative: Array, unit_multi
     )
 
 
+@compiled()
 def orbit_stability(orbit: Orbit) -> Multipliers:
     """Return the multipliers and stability of a periodic orbit (NONE where it does not exist).
 

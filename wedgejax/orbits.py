@@ -20,6 +20,7 @@ from jax import Array
 
 from . import registry
 from .amplitude_curve import branch_phases, paper_branch_rho, tolerance
+from .compiled import compiled
 from .newton import newton, wrap_angle
 from .params import (
     STANDARD_GRAVITY,
@@ -74,6 +75,7 @@ def _masked(state: State, times: Array, params, reason: Array) -> Orbit:
 # ----------------------------------------------------------------------------------------
 
 
+@compiled()
 def fixed_period_one(theta, energy, g=STANDARD_GRAVITY, e=1.0, law=None) -> Orbit:
     """Return the period-one orbit of energy ``energy`` [J/kg], eqs. (10)-(12).
 
@@ -92,6 +94,7 @@ def fixed_period_one(theta, energy, g=STANDARD_GRAVITY, e=1.0, law=None) -> Orbi
     return _masked(State(jnp.zeros_like(vn), vn, r, jnp.zeros_like(vn)), dt[..., None], params, reason)
 
 
+@compiled()
 def period_two(theta, vn_right, vn_left, g=STANDARD_GRAVITY, e=1.0) -> Orbit:
     """Return the period-two orbit with normal velocities ``|V_n^r|, |V_n^l|``, eqs. (20)-(30).
 
@@ -117,12 +120,14 @@ def period_two(theta, vn_right, vn_left, g=STANDARD_GRAVITY, e=1.0) -> Orbit:
     return _masked(state, jnp.stack([dt_r, dt_l], -1), NormalWedge(theta, e, g, law), reason)
 
 
+@compiled()
 def period_two_tau(theta, tau, vn_left=1.0, g=STANDARD_GRAVITY, e=1.0) -> Orbit:
     """Return :func:`period_two` parametrised by ``tau_1 = |V_n^r| / |V_n^l|`` as in Fig. 4."""
     tau, vn_left = as_array(tau), as_array(vn_left)
     return period_two(theta, tau * vn_left, vn_left, g, e)
 
 
+@compiled()
 def square_period_two(vn, vr, g=STANDARD_GRAVITY, e=1.0) -> Orbit:
     """Return the period-two orbit of the square wedge with ``|V_n| = vn`` and ``V_r = vr``, (31)-(34).
 
@@ -286,6 +291,7 @@ def _actuated_orbit(kind: str, n: int, m: int, theta, e, amplitude, omega, g, rh
     return _masked(state, times, params, reason)
 
 
+@compiled("n", "m")
 def linear_orbit(n: int, m: int, theta, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY, rho=None) -> Orbit:
     """Return the (n, m) orbit of the wedge with sinusoidal normal actuation, (37)-(51).
 
@@ -296,6 +302,7 @@ def linear_orbit(n: int, m: int, theta, e, amplitude, omega=TWO_PI, g=STANDARD_G
     return _actuated_orbit("linear", n, m, theta, e, amplitude, omega, g, rho)
 
 
+@compiled("n", "m")
 def rotational_orbit(n: int, m: int, theta, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY, rho=None) -> Orbit:
     """Return the (n, m) orbit of the small-amplitude rotational wedge, (46)-(58) and (64).
 
@@ -307,6 +314,7 @@ def rotational_orbit(n: int, m: int, theta, e, amplitude, omega=TWO_PI, g=STANDA
     return _actuated_orbit("rotational", n, m, theta, e, amplitude, omega, g, rho)
 
 
+@compiled("n", "m", "model", "period_one")
 def square_orbit(n: int, m: int, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY, model: str = "linear", *,
                  period_one: bool | None = None) -> Orbit:
     """Return the (n, m) orbit of the square wedge (``theta = 45 deg``, ``rho = 1``), (37)-(42).
@@ -323,6 +331,7 @@ def square_orbit(n: int, m: int, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY,
     return _actuated_orbit(model, n, m, theta, e, amplitude, omega, g, jnp.ones_like(e), period_one)
 
 
+@compiled("n")
 def ball_orbit(n: int, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY) -> Orbit:
     """Return the period-``n`` orbit of Holmes' bouncing ball (one impact every ``n`` drive periods).
 
@@ -369,6 +378,7 @@ def orbit_residual(x: Array, params, k: int, tie_offsets: bool = True) -> Array:
     return wrap_angles(params, nxt.vector() - x)[:d]
 
 
+@compiled("k", "tie_offsets")
 def find_orbit(params, seed, k: int, tie_offsets: bool = True, tol: float | None = None) -> Orbit:
     """Return the period-``k`` orbit of ``params`` nearest ``seed``, found by Newton on the map.
 

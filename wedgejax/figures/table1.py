@@ -14,6 +14,7 @@ follows the text.
 
 from __future__ import annotations
 
+import functools
 import math
 import pathlib
 
@@ -38,6 +39,7 @@ def reduced(a: int, b: int) -> str:
 
 def measured_rows(n_max: int = N_MAX, e: float = E):
     """Return Table I's rows with the two flight times measured on the map [units of pi/omega]."""
+    import jax
     import jax.numpy as jnp
 
     from wedgejax.models import iterate
@@ -46,15 +48,25 @@ def measured_rows(n_max: int = N_MAX, e: float = E):
     from .fig8 import band_edges
 
     omega, g = _common.TWO_PI, _common.G
+
+    @functools.cache
+    def measure(period_one: bool):
+        # One program per period for every row: with rho = 1, n and m enter the orbit as numbers.
+        def flights(n, m, e, amplitude):
+            orbit = square_orbit(n, m, e, amplitude, omega, g, model="linear", period_one=period_one)
+            _, times = iterate(orbit.state, orbit.params, 2)  # two impacts whatever the period: both flights
+            return orbit.exists, times
+
+        return jax.jit(flights)
+
     rows = []
     for row in table_one(n_max):
         n, m = row["n"], row["m"]
         low, _ = band_edges(n, e, math.sqrt(2.0), omega, g)  # the cartoon's existence limit (43), metres
-        orbit = square_orbit(n, m, jnp.asarray(e), jnp.asarray(1.5 * float(low)), omega, g, model="linear")
-        # Two impacts whatever the period, to read both flights off the map.
-        _, times = iterate(orbit.state, orbit.params, 2)
+        exists, times = measure(n == 2 * m - 1)(jnp.asarray(float(n)), jnp.asarray(float(m)), jnp.asarray(e),
+                                                  jnp.asarray(1.5 * float(low)))
         half = np.asarray(times) * omega / math.pi
-        rows.append({**row, "exists": bool(orbit.exists), "dt_right_half_periods": float(half[0]),
+        rows.append({**row, "exists": bool(exists), "dt_right_half_periods": float(half[0]),
                      "dt_left_half_periods": float(half[1]),
                      "measured_ratio": f"{half[0]:.6g}:{half[1]:.6g}",
                      "half_periods": row.get("half_periods", f"{2 * m - 1}:{2 * n - 2 * m + 1}"),

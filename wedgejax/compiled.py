@@ -1,0 +1,77 @@
+"""Public functions that run as one compiled program when they are called directly.
+
+JAX runs a function called outside ``jax.jit`` operation by operation, and compiles each operation
+for each new shape: a first call of ``orbit_stability(rotational_orbit(1, 1, ...))`` compiled 180
+small programs (6 s on this project's 2-core machine) and a second call of ``find_orbit`` still took
+0.7 s. :func:`compiled` wraps such a function so that a direct call runs it through ``jax.jit``:
+one program per static arguments and argument shapes, compiled once and then reused. Traced
+(inside the caller's ``jit``, ``vmap``, ``grad``), the function runs as it is, so the caller's
+program and its numbers are what they were.
+
+Python numbers are passed as arrays of the dtype they compute in
+(:func:`wedgejax.params.strongly_typed`), so that ``f(0.5)`` and ``f(np.float64(0.5))`` share one
+program. Arguments jit cannot take (an unhashable value where a static one is expected, an object
+that is not an array or a pytree of arrays) make the call run as it is, operation by operation.
+"""
+
+from __future__ import annotations
+
+import functools
+import inspect
+import numbers
+
+import jax
+import numpy as np
+
+from .params import strongly_typed
+
+__all__ = ["compiled"]
+
+
+def _array_like(x) -> bool:
+    return isinstance(x, (jax.Array, np.ndarray, np.generic, numbers.Number)) or x is None
+
+
+def _leaves_ok(value) -> bool:
+    """Return True where every leaf of ``value`` is an array, a number or None (no tracer)."""
+    leaves = jax.tree_util.tree_leaves(value)
+    return all(_array_like(leaf) and not isinstance(leaf, jax.core.Tracer) for leaf in leaves)
+
+
+def compiled(*static: str):
+    """Return a decorator: direct calls of the function run through ``jax.jit`` with ``static`` arguments (names).
+
+    The wrapped function keeps its signature and docstring; ``wrapped.uncompiled`` is the function
+    itself and ``wrapped.jitted`` the compiled one.
+    """
+
+    def wrap(fun):
+        signature = inspect.signature(fun)
+        jitted = jax.jit(fun, static_argnames=static)
+
+        @functools.wraps(fun)
+        def call(*args, **kwargs):
+            try:
+                bound = signature.bind(*args, **kwargs)
+            except TypeError:
+                return fun(*args, **kwargs)  # the function's own error for a wrong call
+            bound.apply_defaults()
+            arguments = bound.arguments
+            dynamic = [name for name in arguments if name not in static]
+            try:
+                hash(tuple(arguments[name] for name in static if name in arguments))
+            except TypeError:  # e.g. n and m as arrays: not static values
+                return fun(*args, **kwargs)
+            if not all(_leaves_ok(arguments[name]) for name in dynamic):
+                return fun(*args, **kwargs)  # traced, or an argument jit cannot take
+            # Python numbers as arrays of the dtype they compute in: one program for 0.5 and np.float64(0.5).
+            plain = [name for name in dynamic if _array_like(arguments[name]) and arguments[name] is not None]
+            for name, value in zip(plain, strongly_typed(tuple(arguments[name] for name in plain))):
+                arguments[name] = value
+            return jitted(**arguments)
+
+        call.uncompiled = fun
+        call.jitted = jitted
+        return call
+
+    return wrap
