@@ -55,6 +55,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from .compiled import compiled
 from .newton import wrap_angle
 from .params import STANDARD_GRAVITY, TWO_PI, as_array
 from .steady import _phase_arguments, steady_state
@@ -110,6 +111,7 @@ def _params(theta, e, omega, g):
     return tuple(as_array(v) for v in (theta, e, omega, g))
 
 
+@compiled("kind", "n", "m")
 def amplitude_of_rho(kind: str, n: int, m: int, rho, theta, e, omega=TWO_PI, g=STANDARD_GRAVITY) -> Array:
     """Return the drive amplitude ``A(rho)`` at which the (n, m, rho) period-two orbit exists, (ii).
 
@@ -145,6 +147,7 @@ def branch_phases(c_r, c_l, sin_delta, cos_delta):
     return phi_r, wrap_angle(phi_r + delta)
 
 
+@compiled("kind", "n", "m")
 def phases_of_rho(kind: str, n: int, m: int, rho, theta, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY):
     """Return ``(phi_r, phi_l)`` [rad] of the (n, m, rho) orbit at drive amplitude ``amplitude``.
 
@@ -340,6 +343,7 @@ def _side(kind, n, m, theta, e, omega, g):
     return jnp.where(diff >= 0.0, 1.0, -1.0).astype(jnp.result_type(theta, float))
 
 
+@compiled("kind", "n", "m")
 def paper_branch(kind: str, n: int, m: int, theta, e, omega=TWO_PI, g=STANDARD_GRAVITY) -> PaperBranch:
     """Return the tabulated paper's branch and its fold (see :class:`PaperBranch`); independent of ``A``."""
     _check(kind, n, m)
@@ -383,6 +387,7 @@ def paper_branch(kind: str, n: int, m: int, theta, e, omega=TWO_PI, g=STANDARD_G
     return PaperBranch(side, t_fold, b_fold, curvature, tab_t, tab_v)
 
 
+@compiled("kind", "n", "m")
 def paper_branch_fold(kind: str, n: int, m: int, theta, e, omega=TWO_PI, g=STANDARD_GRAVITY):
     """Return ``(rho_fold, A_fold)``: the existence edge of the default (paper's) period-two orbit.
 
@@ -394,6 +399,7 @@ def paper_branch_fold(kind: str, n: int, m: int, theta, e, omega=TWO_PI, g=STAND
     return 1.0 + pb.side * pb.t_fold / (2 * m - 1), 1.0 / pb.b_fold
 
 
+@compiled("kind", "n", "m")
 def paper_branch_rho(kind: str, n: int, m: int, theta, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY):
     """Return ``(rho, found, above_fold)``: ``rho`` of the default period-two orbit at ``amplitude``.
 
@@ -521,6 +527,7 @@ def _extrema(b, t, v, ends, max_count: int):
     return s, jax.vmap(b)(s), mx, valid
 
 
+@compiled("kind", "n", "m", "max_points")
 def turning_points(kind: str, n: int, m: int, theta, e, omega=TWO_PI, g=STANDARD_GRAVITY,
                    max_points: int = 4) -> Turning:
     """Return the turning points of ``A(rho)`` in the (n, m) identity range: the folds of the family.
@@ -544,6 +551,7 @@ def turning_points(kind: str, n: int, m: int, theta, e, omega=TWO_PI, g=STANDARD
     return Turning(jnp.where(ok, rho[order], jnp.nan), jnp.where(ok, amp[order], jnp.nan), mn[order] & ok, ok)
 
 
+@compiled("kind", "n", "m", "max_roots")
 def all_period_two(kind: str, n: int, m: int, theta, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY,
                    max_roots: int = 4):
     """Return ``(rho[max_roots], valid[max_roots])``: every period-two (n, m) orbit at ``amplitude``.

@@ -40,6 +40,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
+from .compiled import compiled
 from .models import iterate
 from .multipliers import Stability, orbit_stability
 from .newton import wrap_angle
@@ -169,6 +170,7 @@ def _mask(orbit: Orbit, valid: Array) -> Orbit:
     return Orbit(state, times, orbit.params, reason)
 
 
+@compiled("model", "n", "m", "max_orbits")
 def family_orbits(model: str, n: int, m: int, theta, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY,
                   max_orbits: int = 4) -> FamilyOrbits:
     """Return every orbit of the (n, m) family of ``model`` at ``(theta, e, amplitude)`` (:class:`FamilyOrbits`).
@@ -190,6 +192,7 @@ def family_orbits(model: str, n: int, m: int, theta, e, amplitude, omega=TWO_PI,
     return FamilyOrbits(_mask(orbits, ok), ok)
 
 
+@compiled("model", "n", "m", "max_orbits")
 def count_stable(model: str, n: int, m: int, theta, e, amplitude, omega=TWO_PI, g=STANDARD_GRAVITY,
                  max_orbits: int = 4) -> tuple[Array, Array]:
     """Return ``(orbits, stable)``: how many orbits of the family exist at this drive, and how many are stable.

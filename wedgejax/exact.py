@@ -57,6 +57,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from . import registry
+from .compiled import compiled
 from .impact import rotational_impact
 from .newton import wrap_angle
 from .orbits import Orbit, _masked, rotational_orbit
@@ -579,6 +580,7 @@ def exact_step_reason(state: State, params: ExactWedge, edge=0) -> Array:
     return exact_step_parts(state, params, edge).reason
 
 
+@compiled("k", "edge")
 def iterate_exact(state: State, params: ExactWedge, k: int, edge=0):
     """Apply ``k`` exact impacts and return ``(state, flight_times (..., k))`` (as :func:`wedgejax.models.iterate`)."""
     times = []
@@ -707,6 +709,7 @@ def _newton_tied(params: ExactWedge, y0: Array, k: int, tol: float, max_steps: i
     return jax.lax.custom_root(residual, y0, solve, tangent_solve, has_aux=True)
 
 
+@compiled("k")
 def find_exact_orbit(params: ExactWedge, seed: State, k: int, tol: float = 1e-11) -> Orbit:
     """Return the period-``k`` orbit of the exact map nearest ``seed``, by Newton with tied offsets.
 
@@ -732,6 +735,7 @@ def _orbit_from_seed(params: ExactWedge, seed: State, k: int, tol: float):
     return orbit, info
 
 
+@compiled()
 def exact_orbit_from_seed(params: ExactWedge, seed: State, seed_flight_times: Array, tol: float = 1e-10) -> Orbit:
     """Return the exact orbit continued from a steady state ``seed`` whose offsets put ``mu = 0`` at its impacts.
 
