@@ -1,9 +1,10 @@
 """Public functions that run as one compiled program when they are called directly.
 
 JAX runs a function called outside ``jax.jit`` operation by operation, and compiles each operation
-for each new shape: a first call of ``orbit_stability(rotational_orbit(1, 1, ...))`` compiled 180
-small programs (6 s on this project's 2-core machine) and a second call of ``find_orbit`` still took
-0.7 s. :func:`compiled` wraps such a function so that a direct call runs it through ``jax.jit``:
+for each new shape: a first call of ``rotational_orbit(2, 1, ...)`` compiled 121 small programs
+(3.5 s on this project's 2-core machine), and a second call of ``find_orbit`` on that orbit still took
+1.2 s (``python benchmarks/eager_calls.py``, the table in benchmarks/README.md). :func:`compiled`
+wraps such a function so that a direct call runs it through ``jax.jit``:
 one program per static arguments and argument shapes, compiled once and then reused. Traced
 (inside the caller's ``jit``, ``vmap``, ``grad``), the function runs as it is, so the caller's
 program and its numbers are what they were.
