@@ -312,7 +312,10 @@ def test_cli_writes_an_atlas_numpy_can_read(plain, tmp_path, capsys):
     (["--out", "/nonexistent-dir/atlas.npz"], "does not exist"),
     (["--chunk-size", "0"], "--chunk-size"),
     (["--coordinator", "127.0.0.1:1"], "go together"),
+    (["--theta=-1.7e308:1.7e308:3"], "span 1.7e308 - (-1.7e308) is not a finite number"),
+    (["--amplitude=-1e308:1e308:2"], "is not a finite number"),
 ])
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # no NumPy overflow warning before the error line
 def test_cli_bad_input_gets_one_error_line(args, fragment, capsys):
     base = ["--theta", "30", "--e", "0.5", "--amplitude", "10", "--quiet"]
     assert main(["sweep", *base, *args]) == 2

@@ -166,6 +166,8 @@ def parse_range(text, name: str, forms=("number", "interval", "grid")) -> Range:
     values = [_float(p, text, name, wanted) for p in parts[:2]]
     if form == "number":
         return Range(values[0], values[0], 1)
+    if not math.isfinite(values[1] - values[0]):  # e.g. -1e308:1e308: the grid's steps would be NaN
+        raise UserError(f"--{name} {text}: the span {parts[1]} - ({parts[0]}) is not a finite number")
     if form == "interval":
         if not values[0] < values[1]:
             raise UserError(f"--{name} {text}: need finite LO < HI")
