@@ -376,11 +376,13 @@ BENCHMARKS = {"kernel": section_kernel, "counts": section_counts, "cli_sweep": s
               "exact": _section("bench_exact", "section_exact"),
               "boundaries": _section("bench_boundaries_bulk", "section_boundaries"),
               "compilation": _section("bench_compile", "section_compilation"),
+              "eager": _section("eager_calls", "section_eager"),
               "gpu": section_gpu}
 TITLES = {"cli_sweep": "Command-line sweep, rotational (1,1)", "period_two": "Period-two (2,1) atlas",
           "coexistence": "Coexistence counts, rotational (2,1)",
           "exact": "Exact-model atlas", "boundaries": "Typed boundaries in bulk",
-          "compilation": "Compilation: XLA's default and classic CPU emitters"}
+          "compilation": "Compilation: XLA's default and classic CPU emitters",
+          "eager": "Python: direct calls of the public functions, compiled and operation by operation"}
 
 
 # ----------------------------------------------------------------------------------------

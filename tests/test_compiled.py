@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import wedgejax as wj
-from wedgejax.compiled import compiled
+from wedgejax.compiled import compiled, operation_by_operation
 from wedgejax.models import iterate
 from wedgejax.usermap import UserMap, fixed_point
 
@@ -38,6 +38,14 @@ def test_equal_signatures_share_one_program_and_traced_calls_are_inlined():
     assert not any(eqn.primitive.name in ("pjit", "jit") for eqn in jaxpr.eqns)
     assert float(jax.grad(lambda s: f(x, s).sum())(0.5)) == pytest.approx(float(np.sum(np.asarray(x) ** 2)))
     np.testing.assert_allclose(jax.vmap(lambda s: f(x, s))(jnp.array([1.0, 2.0])), [x**2, 2 * x**2])
+    # Operation by operation on request (print, pdb): traced again at every call, the same numbers.
+    before = len(traces)
+    with operation_by_operation():
+        np.testing.assert_allclose(f(x, 0.5), 0.5 * np.asarray(x) ** 2)
+        f(x, 0.5)
+    assert len(traces) == before + 2
+    f(x, 0.5)
+    assert len(traces) == before + 2  # compiled again after the block: the stored program
 
 
 def test_library_functions_compile_once_and_give_the_map_s_orbit():

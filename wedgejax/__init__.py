@@ -12,7 +12,8 @@ The package, by what each part does:
   :mod:`~wedgejax.impact`;
 * orbits and stability: :mod:`~wedgejax.orbits` (closed forms, Newton), :mod:`~wedgejax.registry`
   (families by name), :mod:`~wedgejax.family` (``analyse``), :mod:`~wedgejax.multipliers`,
-  :mod:`~wedgejax.polynomial`, :mod:`~wedgejax.newton`;
+  :mod:`~wedgejax.polynomial`, :mod:`~wedgejax.newton`, :mod:`~wedgejax.compiled` (their direct calls run
+  as one compiled program each);
 * parameter space: :mod:`~wedgejax.sweep` (atlases), :mod:`~wedgejax.batch`,
   :mod:`~wedgejax.boundary`, :mod:`~wedgejax.continuation`, :mod:`~wedgejax.intervals`,
   :mod:`~wedgejax.optimise`;
@@ -45,10 +46,10 @@ _EXPORTS = {
     "square_period_two": "orbits", "ball_orbit": "orbits",
     "Reason": "reasons",
 }
-_SUBMODULES = ("animate", "basins", "batch", "boundary", "branch", "cli", "continuation", "exact", "explore", "family",
-               "figures", "flight", "impact", "intervals", "kernels", "lyapunov", "models", "multipliers", "newton",
-               "optimise", "orbits", "params", "polynomial", "protocol", "reasons", "registry", "simulate", "sweep",
-               "usermap")
+_SUBMODULES = ("animate", "basins", "batch", "boundary", "branch", "cli", "compiled", "continuation", "exact",
+               "explore", "family", "figures", "flight", "impact", "intervals", "kernels", "lyapunov", "models",
+               "multipliers", "newton", "optimise", "orbits", "params", "polynomial", "protocol", "reasons",
+               "registry", "simulate", "sweep", "usermap")
 
 
 def __getattr__(name: str):

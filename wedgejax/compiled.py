@@ -2,8 +2,8 @@
 
 JAX runs a function called outside ``jax.jit`` operation by operation, and compiles each operation
 for each new shape: a first call of ``rotational_orbit(2, 1, ...)`` compiled 121 small programs
-(3.5 s on this project's 2-core machine), and a second call of ``find_orbit`` on that orbit still took
-1.2 s (``python benchmarks/eager_calls.py``, the table in benchmarks/README.md). :func:`compiled`
+(4.2 s on this project's 2-core machine), and a second call of ``find_orbit`` on that orbit still took
+0.9 s (``python benchmarks/run.py --only eager``, the table in benchmarks/README.md). :func:`compiled`
 wraps such a function so that a direct call runs it through ``jax.jit``:
 one program per static arguments and argument shapes, compiled once and then reused. Traced
 (inside the caller's ``jit``, ``vmap``, ``grad``), the function runs as it is, so the caller's
@@ -13,10 +13,14 @@ Python numbers are passed as arrays of the dtype they compute in
 (:func:`wedgejax.params.strongly_typed`), so that ``f(0.5)`` and ``f(np.float64(0.5))`` share one
 program. Arguments jit cannot take (an unhashable value where a static one is expected, an object
 that is not an array or a pytree of arrays) make the call run as it is, operation by operation.
+Inside ``with operation_by_operation():`` every direct call does (to step through a model with
+``print`` or ``pdb``; the benchmark's baseline).
 """
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import functools
 import inspect
 import numbers
@@ -26,7 +30,19 @@ import numpy as np
 
 from .params import strongly_typed
 
-__all__ = ["compiled"]
+__all__ = ["compiled", "operation_by_operation"]
+
+_UNCOMPILED = contextvars.ContextVar("wedgejax_operation_by_operation", default=False)
+
+
+@contextlib.contextmanager
+def operation_by_operation():
+    """Run direct calls of the :func:`compiled` functions operation by operation within the block."""
+    token = _UNCOMPILED.set(True)
+    try:
+        yield
+    finally:
+        _UNCOMPILED.reset(token)
 
 
 def _array_like(x) -> bool:
@@ -52,6 +68,8 @@ def compiled(*static: str):
 
         @functools.wraps(fun)
         def call(*args, **kwargs):
+            if _UNCOMPILED.get():
+                return fun(*args, **kwargs)
             try:
                 bound = signature.bind(*args, **kwargs)
             except TypeError:
