@@ -46,13 +46,12 @@ def operation_by_operation():
 
 
 def _array_like(x) -> bool:
-    return isinstance(x, (jax.Array, np.ndarray, np.generic, numbers.Number)) or x is None
+    return isinstance(x, (jax.Array, np.ndarray, np.generic, numbers.Number))
 
 
-def _leaves_ok(value) -> bool:
-    """Return True where every leaf of ``value`` is an array, a number or None (no tracer)."""
-    leaves = jax.tree_util.tree_leaves(value)
-    return all(_array_like(leaf) and not isinstance(leaf, jax.core.Tracer) for leaf in leaves)
+def _arrays_only(value) -> bool:
+    """Return True where every leaf of ``value`` is an array or a number (what jit can take)."""
+    return all(_array_like(leaf) for leaf in jax.tree_util.tree_leaves(value))
 
 
 def compiled(*static: str):
@@ -68,7 +67,9 @@ def compiled(*static: str):
 
         @functools.wraps(fun)
         def call(*args, **kwargs):
-            if _UNCOMPILED.get():
+            # Traced (the common case inside the package's own programs): first, and cheaply.
+            if _UNCOMPILED.get() or any(isinstance(leaf, jax.core.Tracer)
+                                        for leaf in jax.tree_util.tree_leaves((args, kwargs))):
                 return fun(*args, **kwargs)
             try:
                 bound = signature.bind(*args, **kwargs)
@@ -81,10 +82,10 @@ def compiled(*static: str):
                 hash(tuple(arguments[name] for name in static if name in arguments))
             except TypeError:  # e.g. n and m as arrays: not static values
                 return fun(*args, **kwargs)
-            if not all(_leaves_ok(arguments[name]) for name in dynamic):
-                return fun(*args, **kwargs)  # traced, or an argument jit cannot take
+            if not all(_arrays_only(arguments[name]) for name in dynamic):
+                return fun(*args, **kwargs)  # an argument jit cannot take
             # Python numbers as arrays of the dtype they compute in: one program for 0.5 and np.float64(0.5).
-            plain = [name for name in dynamic if _array_like(arguments[name]) and arguments[name] is not None]
+            plain = [name for name in dynamic if _array_like(arguments[name])]
             for name, value in zip(plain, strongly_typed(tuple(arguments[name] for name in plain))):
                 arguments[name] = value
             return jitted(**arguments)
