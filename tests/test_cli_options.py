@@ -251,7 +251,10 @@ def _jsonable(x):
     if isinstance(x, list | tuple):
         return [_jsonable(v) for v in x]
     if isinstance(x, np.ndarray) or hasattr(x, "__array__"):
-        return np.round(np.asarray(x, dtype=float), 12).tolist()
+        a = np.asarray(x, dtype=float)
+        with np.errstate(over="ignore", invalid="ignore"):  # 1e308 * 1e12 inside np.round: keep such values as they are
+            rounded = np.round(a, 12)
+        return np.where(np.isfinite(rounded) | ~np.isfinite(a), rounded, a).tolist()
     if isinstance(x, float):
         return round(x, 12)
     return x if isinstance(x, int | str | bool | type(None)) else repr(x)
