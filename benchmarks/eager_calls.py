@@ -18,7 +18,8 @@ import sys
 
 CASES = ("rotational_orbit(1, 1, ...)", "orbit_stability(rotational (1, 1) orbit)", "rotational_orbit(2, 1, ...)",
          "orbit_stability(rotational (2, 1) orbit)", "find_orbit(rotational (2, 1) orbit, period 2)",
-         "find_orbit(a user's Henon map)")
+         "find_orbit(a user's Henon map)", "jax.grad of rotational_orbit(2, 1, ...) in A (outside jit)",
+         "locate(rotational (1, 1) Neimark-Sacker boundary in A)")
 
 CHILD = r'''
 import json, logging, sys, time
@@ -45,6 +46,13 @@ elif case.startswith("orbit_stability(rotational (2"):
 elif case.startswith("find_orbit(rotational"):
     o = jax.block_until_ready(make(2, 1, 43 * DEG, 0.5, 7.45 * DEG))
     call = lambda: wj.find_orbit(o.params, o.state, 2)
+elif case.startswith("jax.grad"):
+    grad = jax.grad(lambda a: wj.rotational_orbit(2, 1, 43 * DEG, 0.5, a).state.vn)
+    call = lambda: grad(jnp.float64(7.45 * DEG))
+elif case.startswith("locate"):
+    from wedgejax import boundary as B
+    point = B.make_point(jnp.float64(30 * DEG), jnp.float64(0.5), jnp.float64(0.0))
+    call = lambda: B.locate("rotational", 1, 1, "neimark-sacker", "amplitude", jnp.float64(8.2 * DEG), point)
 else:
     model = UserMap(henon, 2, {"a": jnp.float64(1.4), "b": jnp.float64(0.3)})
     seed = model.state_from_vector(jnp.asarray([0.6, 0.2]))

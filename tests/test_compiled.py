@@ -33,11 +33,23 @@ def test_equal_signatures_share_one_program_and_traced_calls_are_inlined():
     assert traces == [2]
     f(x, 0.5, k=3)  # another static value: a second program
     assert traces == [2, 3]
-    # Inside the caller's jit, vmap or grad the function is traced as it is, into the caller's program.
+    # Inside the caller's jit (a staged program) the function is traced as it is, into the caller's program.
+    before = len(traces)
     jaxpr = jax.make_jaxpr(lambda s: f(x, s))(0.5)
     assert not any(eqn.primitive.name in ("pjit", "jit") for eqn in jaxpr.eqns)
-    assert float(jax.grad(lambda s: f(x, s).sum())(0.5)) == pytest.approx(float(np.sum(np.asarray(x) ** 2)))
+    jaxpr = jax.make_jaxpr(jax.grad(lambda s: f(x, s).sum()))(0.5)  # grad inside a staged program too
+    assert not any(eqn.primitive.name in ("pjit", "jit") for eqn in jaxpr.eqns)
+    assert len(traces) == before + 2
+    # A grad, vmap or jvp called outside jit evaluates as it goes: the call is the compiled program,
+    # transformed whole, so the function is not traced again for a signature it has seen.
+    before = len(traces)
+    grad = jax.grad(lambda s: f(x, s).sum())
+    assert float(grad(jnp.float64(0.5))) == pytest.approx(float(np.sum(np.asarray(x) ** 2)))
+    assert float(grad(jnp.float64(0.8))) == pytest.approx(float(np.sum(np.asarray(x) ** 2)))
     np.testing.assert_allclose(jax.vmap(lambda s: f(x, s))(jnp.array([1.0, 2.0])), [x**2, 2 * x**2])
+    tangent = jax.jvp(lambda s: f(x, s), (jnp.float64(0.5),), (jnp.float64(1.0),))[1]
+    np.testing.assert_allclose(tangent, np.asarray(x) ** 2)
+    assert len(traces) == before
     # Operation by operation on request (print, pdb): traced again at every call, the same numbers.
     before = len(traces)
     with operation_by_operation():
@@ -75,7 +87,14 @@ def test_grad_of_a_direct_call_equals_finite_differences():
 
     a, h = 7.45 * DEG, 1e-6
     fd = (float(vn(a + h)) - float(vn(a - h))) / (2 * h)
+    # The grad of the compiled program (test above: no new trace), at two amplitudes.
     assert float(jax.grad(vn)(a)) == pytest.approx(fd, rel=1e-6)
+    b = 7.6 * DEG
+    fd_b = (float(vn(b + h)) - float(vn(b - h))) / (2 * h)
+    compiled_b = float(jax.grad(vn)(b))
+    assert compiled_b == pytest.approx(fd_b, rel=1e-6)
+    # Traced into a caller's jit instead (the function as it is): the same derivative to rounding.
+    assert float(jax.jit(jax.grad(vn))(b)) == pytest.approx(compiled_b, rel=1e-12)
 
 
 def test_arguments_jit_cannot_take_run_operation_by_operation():
@@ -105,3 +124,25 @@ def test_float32_direct_calls_compile_in_float32():
     assert orbit64.state.vr.dtype == jnp.float64
     np.testing.assert_allclose(np.asarray(orbit.state.vector(), float), np.asarray(orbit64.state.vector()),
                                rtol=1e-5, atol=1e-5)
+
+
+def test_boundary_and_polynomial_functions_compile_once_and_equal_their_operations():
+    from wedgejax import boundary as B
+    from wedgejax.polynomial import spectral_radius_quartic
+
+    point = B.make_point(jnp.float64(30 * DEG), jnp.float64(0.5), jnp.float64(0.0))
+    value = B.locate("rotational", 1, 1, "neimark-sacker", "amplitude", jnp.float64(8.2 * DEG), point)
+    programs = B.locate.jitted._cache_size()
+    again = B.locate("rotational", 1, 1, "neimark-sacker", "amplitude", jnp.float64(8.1 * DEG), point)
+    assert B.locate.jitted._cache_size() == programs  # another guess: the same program
+    plain = B.locate.uncompiled("rotational", 1, 1, "neimark-sacker", "amplitude", jnp.float64(8.2 * DEG), point)
+    assert float(value) == pytest.approx(float(plain), rel=1e-13)
+    assert float(again) == pytest.approx(float(plain), rel=1e-13)
+    # The margin vanishes there (the boundary's own test function, computed operation by operation).
+    margin = B.margin_at.uncompiled("rotational", 1, 1, "neimark-sacker", point.at("amplitude", value))
+    assert abs(float(margin)) < 1e-12
+    # The largest root modulus against NumPy's roots.
+    c = (-0.3, -1.2, 0.1, 0.2)
+    radius = spectral_radius_quartic(*(jnp.float64(x) for x in c))
+    assert spectral_radius_quartic.jitted._cache_size() >= 1
+    assert float(radius) == pytest.approx(np.max(np.abs(np.roots([1.0, *c]))), rel=1e-13)

@@ -38,6 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from .compiled import compiled
 from .family import analyse, orbit_of
 from .multipliers import LABELS, Stability, jacobian
 from .orbits import steady_state
@@ -108,6 +109,7 @@ def _arccos_arguments(model: str, n: int, m: int, point: Point):
     return k * (st.vn_right - e * st.vn_left), k * (st.vn_left - e * st.vn_right)
 
 
+@compiled("model", "n", "m")
 def existence_margin(model: str, n: int, m: int, point: Point) -> Array:
     """Return a smooth function that changes sign at the existence limit, or NaN where none is known.
 
@@ -133,6 +135,7 @@ def existence_margin(model: str, n: int, m: int, point: Point) -> Array:
     return 1.0 - jnp.maximum(jnp.abs(c_r), jnp.abs(c_l))
 
 
+@compiled("model", "n", "m")
 def point_polynomial(model: str, n: int, m: int, point: Point) -> tuple[Array, Array]:
     """Return ``(exists, poly)``: whether the orbit exists and its characteristic polynomial.
 
@@ -144,6 +147,7 @@ def point_polynomial(model: str, n: int, m: int, point: Point) -> tuple[Array, A
     return exists, jnp.where(exists, poly, jnp.nan)
 
 
+@compiled("model", "n", "m")
 def margins_of(model: str, n: int, m: int, point: Point, poly: Array) -> Array:
     """Return the four margins ``(fold, flip, neimark-sacker, existence)`` at ``point`` from ``poly``.
 
@@ -157,6 +161,7 @@ def margins_of(model: str, n: int, m: int, point: Point, poly: Array) -> Array:
     return jnp.concatenate([mg, existence_margin(model, n, m, point)[None]])
 
 
+@compiled("model", "n", "m")
 def point_margins(model: str, n: int, m: int, point: Point) -> tuple[Array, Array]:
     """Return ``(exists, margins)`` with margins ``(fold, flip, neimark-sacker, existence)``, shape ``(4,)``.
 
@@ -639,6 +644,7 @@ def find_boundaries(model: str, n: int, m: int, *, theta=None, e=None, amplitude
 # ----------------------------------------------------------------------------------------
 
 
+@compiled("model", "n", "m", "kind")
 def margin_at(model: str, n: int, m: int, kind: str, point: Point) -> Array:
     """Return the test function of boundary type ``kind`` at ``point`` (smooth in every parameter)."""
     return point_margins(model, n, m, point)[1][margin_index(kind)]
@@ -668,6 +674,7 @@ def boundary_gradient(model: str, n: int, m: int, boundary: Boundary, point: Poi
     return out
 
 
+@compiled("model", "n", "m", "kind", "param", "tol", "max_iter")
 def locate(model: str, n: int, m: int, kind, param: str, guess, point: Point, *, tol: float = 1e-14,
            max_iter: int = 30) -> Array:
     """Return the zero of the margin ``kind`` along ``param`` nearest ``guess``, differentiable in ``point``.

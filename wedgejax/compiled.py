@@ -5,8 +5,10 @@ for each new shape: a first call of ``rotational_orbit(2, 1, ...)`` compiled 121
 (4.2 s on this project's 2-core machine), and a second call of ``find_orbit`` on that orbit still took
 0.9 s (``python benchmarks/run.py --only eager``, the table in benchmarks/README.md). :func:`compiled`
 wraps such a function so that a direct call runs it through ``jax.jit``:
-one program per static arguments and argument shapes, compiled once and then reused. Traced
-(inside the caller's ``jit``, ``vmap``, ``grad``), the function runs as it is, so the caller's
+one program per static arguments and argument shapes, compiled once and then reused. So does a
+call under a transformation that JAX evaluates as it goes (``jax.grad``, ``jax.jvp``, ``jax.vmap``,
+``jax.jacfwd`` called outside ``jit``): the transformation applies to the one program. Staged
+(inside the caller's ``jit``, or a loop or scan body), the function runs as it is, so the caller's
 program and its numbers are what they were.
 
 Python numbers are passed as arrays of the dtype they compute in
@@ -45,6 +47,31 @@ def operation_by_operation():
         _UNCOMPILED.reset(token)
 
 
+# JAX's traces that evaluate as they go (a transformation called outside jit) rather than stage a
+# program; any other trace under the call (jit's, a loop body's, one this list does not know) stages.
+_EVALUATING_TRACES = frozenset({"EvalTrace", "JVPTrace", "BatchTrace", "LinearizeTrace"})
+
+
+def _staged() -> bool:
+    """Return True where JAX is staging a program around this call (jit, a loop or scan body, ...).
+
+    Walks JAX's current trace and its parents (``jax._src.core.trace_ctx``, the trace stack of JAX
+    0.4.36 and later). Where that is not there, say True: the function then runs as it is, which
+    is right under every transformation, only slower where JAX evaluates as it goes.
+    """
+    try:
+        from jax._src import core
+
+        trace = core.trace_ctx.trace
+    except (ImportError, AttributeError):
+        return True
+    while trace is not None:
+        if type(trace).__name__ not in _EVALUATING_TRACES:
+            return True
+        trace = getattr(trace, "parent_trace", None)
+    return False
+
+
 def _array_like(x) -> bool:
     return isinstance(x, (jax.Array, np.ndarray, np.generic, numbers.Number))
 
@@ -67,9 +94,11 @@ def compiled(*static: str):
 
         @functools.wraps(fun)
         def call(*args, **kwargs):
-            # Traced (the common case inside the package's own programs): first, and cheaply.
-            if _UNCOMPILED.get() or any(isinstance(leaf, jax.core.Tracer)
-                                        for leaf in jax.tree_util.tree_leaves((args, kwargs))):
+            # Traced inside a staged program (the common case inside the package's own programs):
+            # first, and cheaply. Under an evaluating transformation (an eager grad, jvp or vmap)
+            # the call goes on to jit, whose program the transformation then takes whole.
+            if _UNCOMPILED.get() or (any(isinstance(leaf, jax.core.Tracer)
+                                         for leaf in jax.tree_util.tree_leaves((args, kwargs))) and _staged()):
                 return fun(*args, **kwargs)
             try:
                 bound = signature.bind(*args, **kwargs)

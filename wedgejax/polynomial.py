@@ -22,11 +22,14 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from .compiled import compiled
+
 # A conservative pair with |z| = |lambda + 1/lambda| within this relative distance of 2 is parabolic
 # (a double multiplier -1 or +1): at 45 degrees, tan(pi/4) rounds to 1 - 1.1e-16.
 PARABOLIC_TOLERANCE = 1e-12
 
 
+@compiled()
 def characteristic_polynomial(jac: Array) -> Array:
     """Return the monic characteristic polynomial ``det(lambda I - J)``, highest power first.
 
@@ -69,6 +72,7 @@ def characteristic_polynomial(jac: Array) -> Array:
     return jnp.stack(coeffs, axis=-1)
 
 
+@compiled()
 def schur_cohn(poly: Array) -> Array:
     """Return the Schur-Cohn reflection coefficients of a real polynomial (highest power first).
 
@@ -257,6 +261,7 @@ def _quartic_roots(poly: Array):
     return re, im
 
 
+@compiled("iterations")
 def polynomial_roots(poly: Array, iterations: int = 80) -> Array:
     """Return the complex roots of a monic real polynomial (highest power first), shape ``(..., d)``.
 
@@ -344,6 +349,9 @@ def _spectral_radius_quartic_jvp(primals, tangents):
     return rho, (re * dzr + im * dzi) / rho
 
 
+spectral_radius_quartic = compiled()(spectral_radius_quartic)  # direct calls: one program (its rule kept)
+
+
 def _dominant_quartic_root(c1, c2, c3, c4):
     """Return ``(re, im)`` of the root of largest modulus of the real quartic (see :func:`spectral_radius_quartic`)."""
     a4 = c1 / 4.0
@@ -393,6 +401,7 @@ def _dominant_quartic_root(c1, c2, c3, c4):
 DOUBLE_PAIR_ULPS = 256.0
 
 
+@compiled()
 def reciprocal_quartic_marginal(a: Array, b: Array) -> Array:
     """Return True where ``lambda^4 + a lambda^3 + b lambda^2 + a lambda + 1`` has all roots on the unit circle.
 
@@ -423,6 +432,7 @@ def _reciprocal_marginal(poly: Array) -> Array:
     return jnp.zeros(poly.shape[:-1], dtype=bool)
 
 
+@compiled()
 def reciprocal_margin(poly: Array) -> Array:
     """Return how far a reciprocal polynomial of degree 2 or 4 is from changing :func:`_reciprocal_marginal`.
 
@@ -466,6 +476,9 @@ def _differentiable_roots_jvp(primals, tangents):
     dp = jnp.sum(dc * powers, axis=-1)
     deriv = jnp.sum(c[..., :-1] * jnp.arange(d, 0, -1) * powers[..., 1:], axis=-1)  # p'(z)
     return z, -dp / deriv
+
+
+differentiable_roots = compiled()(differentiable_roots)  # direct calls: one program (its rule kept)
 
 
 def _deflate_unit(poly: Array) -> Array:
