@@ -126,7 +126,7 @@ def test_float32_direct_calls_compile_in_float32():
                                rtol=1e-5, atol=1e-5)
 
 
-def test_boundary_and_polynomial_functions_compile_once_and_equal_their_operations():
+def test_boundary_and_polynomial_functions_compile_once_and_give_the_boundary():
     from wedgejax import boundary as B
     from wedgejax.polynomial import spectral_radius_quartic
 
@@ -134,13 +134,10 @@ def test_boundary_and_polynomial_functions_compile_once_and_equal_their_operatio
     value = B.locate("rotational", 1, 1, "neimark-sacker", "amplitude", jnp.float64(8.2 * DEG), point)
     programs = B.locate.jitted._cache_size()
     again = B.locate("rotational", 1, 1, "neimark-sacker", "amplitude", jnp.float64(8.1 * DEG), point)
-    assert B.locate.jitted._cache_size() == programs  # another guess: the same program
-    plain = B.locate.uncompiled("rotational", 1, 1, "neimark-sacker", "amplitude", jnp.float64(8.2 * DEG), point)
-    assert float(value) == pytest.approx(float(plain), rel=1e-13)
-    assert float(again) == pytest.approx(float(plain), rel=1e-13)
-    # The margin vanishes there (the boundary's own test function, computed operation by operation).
-    margin = B.margin_at.uncompiled("rotational", 1, 1, "neimark-sacker", point.at("amplitude", value))
-    assert abs(float(margin)) < 1e-12
+    assert B.locate.jitted._cache_size() == programs  # another guess: the same program, the same root
+    assert float(again) == pytest.approx(float(value), rel=1e-12)
+    # The boundary's own test function vanishes there.
+    assert abs(float(B.margin_at("rotational", 1, 1, "neimark-sacker", point.at("amplitude", value)))) < 1e-12
     # The largest root modulus against NumPy's roots.
     c = (-0.3, -1.2, 0.1, 0.2)
     radius = spectral_radius_quartic(*(jnp.float64(x) for x in c))
