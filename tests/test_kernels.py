@@ -174,6 +174,33 @@ def test_no_recompilation_on_new_values():
     assert kernel._cache_size() == size
 
 
+def test_every_family_runs_one_compiled_program():
+    """n and m are arguments of the kernel's program: a second family traces and compiles nothing new.
+
+    The classes of each family against the plain path: test_classes_equal_plain_path (m = 1, 2, 3).
+    """
+    from wedgejax.sweep import sweep
+    from wedgejax.sweep.engine import _block_program
+
+    first = kernels.atlas_kernel("rotational", 1, 1)
+    assert kernels.atlas_kernel("rotational", 5, 3).program is first.program
+    first(THETA, 0.5, AMPLITUDE, OMEGA, G)
+    size = first.program._cache_size()
+    out = kernels.atlas_kernel("rotational", 5, 3)(THETA, 0.5, AMPLITUDE, OMEGA, G)
+    assert first.program._cache_size() == size
+    ref = plain(3, THETA, 0.5, AMPLITUDE)
+    np.testing.assert_array_equal(np.asarray(out["stability"]), ref["stability"].astype(np.int8))
+    # Through the sweep's block mode: the second family's sweep compiles no block program.
+    theta, amp = np.linspace(20, 60, 5) * DEG, np.linspace(5, 30, 7) * DEG
+    a = sweep("rotational", 1, 1, theta, np.array([0.5]), amp, state=False, radius=False, progress=False)
+    misses = _block_program.cache_info().misses
+    b = sweep("rotational", 3, 2, theta, np.array([0.5]), amp, state=False, radius=False, progress=False)
+    assert _block_program.cache_info().misses == misses
+    assert a.metadata["kernel"] == b.metadata["kernel"] == "atlas-blocks"
+    ref = plain(2, theta, 0.5, amp)
+    np.testing.assert_array_equal(b.stability[:, 0, :], ref["stability"].astype(np.int8))
+
+
 def test_a_python_number_and_a_numpy_scalar_share_one_compiled_kernel():
     """Python floats (weakly typed to jit) and NumPy float64 scalars of the same values: one program, one result.
 

@@ -13,7 +13,10 @@ characteristic polynomial. For an atlas of the (2m - 1, m) orbits (closed form (
 * the characteristic polynomial is the sums of principal minors over the sixteen scalar entries,
   and the class is the Schur-Cohn (Jury) test on it, as in :mod:`wedgejax.multipliers`, or the
   reciprocal test ``z = lambda + 1/lambda`` where ``e = 1``;
-* the spectral radius (closed-form quartic roots, the costly part) only when asked for.
+* the spectral radius (closed-form quartic roots, the costly part) only when asked for;
+* ``n`` and ``m`` enter (55)-(58) through arithmetic only, so they are arguments of the block
+  kernel's program, not part of it: every (2m - 1, m) family runs one compiled program
+  (:class:`FamilyKernel`), and a sweep of a new family compiles nothing.
 
 ``precision="mixed"`` runs the kernel in float32, carries a first-order rounding bound through the
 polynomial and the Schur-Cohn recursion, and recomputes in float64 every point whose verdict is
@@ -414,6 +417,71 @@ def _recompute(f64, flags, theta_flat_index, amplitude_flat_index, out, n_points
     return out
 
 
+class FamilyKernel:
+    """The block kernel of one (2m - 1, m) family: ``kernel(theta_row, e, amplitude_row, omega, g) -> dict``.
+
+    Every family shares one compiled program (:func:`_family_program`, per ``radius`` and
+    ``precision``): ``n`` and ``m`` enter the orbit (55)-(58) through arithmetic only, so they are
+    the program's last two arguments, ``bound_constants`` here, and a sweep of another family
+    compiles nothing new. The sweep engine passes them as constants of the block
+    (:func:`wedgejax.sweep.engine.map_blocks`); ``program`` is the shared jitted function.
+    """
+
+    def __init__(self, program, n: int, m: int):
+        self.program = program
+        self.bound_constants = (np.float64(n), np.float64(m))
+        functools.update_wrapper(self, program)
+        self.__wrapped__ = self._unwrapped
+
+    def _unwrapped(self, theta_row, e, amplitude_row, omega, g):
+        return self.program.__wrapped__(theta_row, e, amplitude_row, omega, g, *self.bound_constants)
+
+    def __call__(self, theta_row, e, amplitude_row, omega, g):
+        return self.program(theta_row, e, amplitude_row, omega, g, *self.bound_constants)
+
+    def __getattr__(self, name):
+        if name == "program":  # not set yet (a copy in progress): no recursion
+            raise AttributeError(name)
+        return getattr(self.program, name)
+
+
+@functools.cache
+def _family_program(radius: bool, precision: str) -> Callable:
+    """Return the jitted ``kernel(theta_row, e, amplitude_row, omega, g, n, m)`` of every (2m - 1, m) family."""
+
+    def f64_block(theta, e, amplitude, omega, g, n, m):
+        return _block(n, m, theta, e, amplitude, omega, g, radius=radius, dtype=jnp.float64)
+
+    if precision == "float64":
+        @jax.jit
+        def kernel(theta_row, e, amplitude_row, omega, g, n, m):
+            return f64_block(jnp.asarray(theta_row)[:, None], e, jnp.asarray(amplitude_row)[None, :], omega, g, n, m)
+
+        return StronglyTyped(kernel)
+
+    @jax.jit
+    def mixed(theta_row, e, amplitude_row, omega, g, n, m):
+        theta_row, amplitude_row = jnp.asarray(theta_row), jnp.asarray(amplitude_row)
+        nt, na = theta_row.shape[0], amplitude_row.shape[0]
+        out = _block(n, m, theta_row[:, None], e, amplitude_row[None, :], omega, g, radius=radius,
+                     dtype=jnp.float32, bounds=True)
+        flags = ~out.pop("robust").reshape(-1)
+        flat = {k: v.reshape(-1) for k, v in out.items()}
+        if radius:
+            flat["spectral_radius"] = flat["spectral_radius"].astype(jnp.float64)
+
+        def f64(th, am):
+            return f64_block(th, e, am, omega, g, n, m)
+
+        flat = _recompute(f64, flags, lambda i: theta_row[jnp.minimum(i // na, nt - 1)],
+                          lambda i: amplitude_row[i % na], flat, nt * na)
+        res = {k: v.reshape(nt, na) for k, v in flat.items()}
+        res["recomputed"] = flags.reshape(nt, na)
+        return res
+
+    return StronglyTyped(mixed)
+
+
 @functools.cache
 def atlas_kernel(model: str, n: int, m: int, *, radius: bool = False, precision: str = "float64") -> Callable | None:
     """Return a jitted ``kernel(theta_row, e, amplitude_row, omega, g) -> dict`` for the (n, m) atlas, or None.
@@ -429,45 +497,14 @@ def atlas_kernel(model: str, n: int, m: int, *, radius: bool = False, precision:
     carried rounding bound of its threshold is recomputed in float64 (in batches of
     :data:`RECOMPUTE_BATCH`), so the verdict is float64's. The spectral radius of the points not
     recomputed then has float32 accuracy. None where :func:`covers` is False. One object per
-    argument set (cached), so that its compilations are reused.
+    argument set (cached); every family's object runs the same compiled program
+    (:class:`FamilyKernel`), so a new ``(n, m)`` compiles nothing.
     """
     if precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {PRECISIONS}, not {precision!r}")
     if not covers(model, n, m):
         return None
-    n, m = int(n), int(m)
-
-    def f64_block(theta, e, amplitude, omega, g):
-        return _block(n, m, theta, e, amplitude, omega, g, radius=radius, dtype=jnp.float64)
-
-    if precision == "float64":
-        @jax.jit
-        def kernel(theta_row, e, amplitude_row, omega, g):
-            return f64_block(jnp.asarray(theta_row)[:, None], e, jnp.asarray(amplitude_row)[None, :], omega, g)
-
-        return StronglyTyped(kernel)
-
-    @jax.jit
-    def mixed(theta_row, e, amplitude_row, omega, g):
-        theta_row, amplitude_row = jnp.asarray(theta_row), jnp.asarray(amplitude_row)
-        nt, na = theta_row.shape[0], amplitude_row.shape[0]
-        out = _block(n, m, theta_row[:, None], e, amplitude_row[None, :], omega, g, radius=radius,
-                     dtype=jnp.float32, bounds=True)
-        flags = ~out.pop("robust").reshape(-1)
-        flat = {k: v.reshape(-1) for k, v in out.items()}
-        if radius:
-            flat["spectral_radius"] = flat["spectral_radius"].astype(jnp.float64)
-
-        def f64(th, am):
-            return f64_block(th, e, am, omega, g)
-
-        flat = _recompute(f64, flags, lambda i: theta_row[jnp.minimum(i // na, nt - 1)],
-                          lambda i: amplitude_row[i % na], flat, nt * na)
-        res = {k: v.reshape(nt, na) for k, v in flat.items()}
-        res["recomputed"] = flags.reshape(nt, na)
-        return res
-
-    return StronglyTyped(mixed)
+    return FamilyKernel(_family_program(bool(radius), precision), int(n), int(m))
 
 
 @functools.cache

@@ -526,8 +526,13 @@ def map_blocks(kernel: Callable, theta, e, amplitude, constants=(), *, chunk_siz
     and lowering; its compilation is a hit of the persistent cache). A kernel with ``stages``
     (:class:`wedgejax.kernels.Stages`) runs its ``first`` program on every block and its ``finish``
     only on the blocks where the flag is set (compiled when the first such block comes): the same
-    results as the kernel itself.
+    results as the kernel itself. A kernel with ``bound_constants`` (:class:`wedgejax.kernels.FamilyKernel`:
+    one family's ``n`` and ``m`` of a program shared by the families) runs its ``program`` with them
+    appended to ``constants``, so every family compiles, stores and loads the same program.
     """
+    bound = getattr(kernel, "bound_constants", None)
+    if bound is not None:
+        kernel, constants = kernel.program, (*constants, *bound)
     dtype = jnp.result_type(float)
     devices = tuple(jax.local_devices() if devices is None else devices)
     total = int(np.size(theta) * np.size(e) * np.size(amplitude))

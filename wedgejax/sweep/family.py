@@ -400,9 +400,11 @@ def sweep(model: str, n: int, m: int, theta, e, amplitude, *, omega: float = 2.0
                 kernel, name = _coexistence_block_kernel(model, n, m, radius), "sweep-block-coexistence"
             else:
                 kernel, name = _block_kernel(model, n, m, radius, precision), "sweep-block"
+            # A program shared by the families (kernels.FamilyKernel: n and m are its arguments) is stored once.
+            family = ("every (n, m)",) if hasattr(kernel, "bound_constants") else (n, m)
             results, run = map_blocks(kernel, theta, e, amplitude, (omega, g), chunk_size=chunk, devices=devices,
                                       progress=progress, store=store, label=label, fields=fields, programs=programs,
-                                      program_name=(name, model, n, m, radius, precision))
+                                      program_name=(name, model, *family, radius, precision))
             if not radius:  # nothing computed: a NaN view of the grid's shape, no memory
                 results["spectral_radius"] = np.broadcast_to(np.array(np.nan, radius_dtype), results["exists"].shape)
         else:
