@@ -67,6 +67,20 @@ def _session_codegen() -> None:
 _session_codegen()
 
 
+def _session_garbage_collector() -> None:
+    """The command line's garbage-collector thresholds (:func:`wedgejax.cli.compiler.tune_garbage_collector`).
+
+    Most of the suite is JAX tracing and compiling, as in a command-line process: three of the heaviest
+    files in one process took 38.2-40.3 s instead of 41.0-41.2 s (twice each, alternating; 2026-12-24).
+    """
+    from wedgejax.cli import compiler
+
+    compiler.tune_garbage_collector()
+
+
+_session_garbage_collector()
+
+
 def central_difference_jacobian(f, x, h=1e-6):
     """Return the central finite-difference Jacobian of ``f`` at ``x`` (NumPy, relative steps)."""
     x = np.asarray(x, dtype=float)

@@ -68,6 +68,21 @@ def test_the_probe_says_no_to_a_flag_xla_does_not_know(monkeypatch):
     assert compiler.flag_supported() is False
 
 
+def test_garbage_collector_thresholds_and_their_switch(monkeypatch):
+    import gc
+
+    before = gc.get_threshold()
+    try:
+        gc.set_threshold(700, 10, 10)  # Python's defaults
+        monkeypatch.setenv(compiler.GC_OFF, "1")
+        assert compiler.tune_garbage_collector() is False and gc.get_threshold() == (700, 10, 10)
+        monkeypatch.delenv(compiler.GC_OFF)
+        assert compiler.tune_garbage_collector() is True and gc.get_threshold() == compiler.GC_THRESHOLDS
+        assert gc.get_freeze_count() > 0  # the modules imported so far are frozen
+    finally:
+        gc.set_threshold(*before)
+
+
 def test_backend_started_in_this_process():
     import jax.numpy as jnp
 

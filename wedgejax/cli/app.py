@@ -90,15 +90,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _prepare_jax() -> None:
-    """float64 (stability is decided near |lambda| = 1), XLA's faster-compiling CPU emitters, the compilation cache."""
+    """float64 (stability is decided near |lambda| = 1), XLA's faster-compiling CPU emitters, the compilation
+    cache, and a garbage collector tuned for tracing (:func:`wedgejax.cli.compiler.tune_garbage_collector`)."""
     from .cache import cache_dir, enable_compilation_cache
-    from .compiler import use_classic_emitters
+    from .compiler import tune_garbage_collector, use_classic_emitters
 
     use_classic_emitters(cache_dir())  # before JAX starts its backend (see wedgejax.cli.compiler)
     import jax
 
     jax.config.update("jax_enable_x64", True)
     enable_compilation_cache()
+    tune_garbage_collector()  # after JAX's import: its modules are frozen with the rest
 
 
 def _memory_message(err) -> str | None:

@@ -152,4 +152,31 @@ def use_classic_emitters(folder: pathlib.Path | None) -> bool:
     return True
 
 
-__all__ = ["FLAG", "OFF", "flag_supported", "use_classic_emitters"]
+#: Python's cyclic garbage collector, while this process traces JAX programs (:func:`tune_garbage_collector`).
+GC_THRESHOLDS = (20_000, 20, 20)
+GC_OFF = "WEDGEJAX_PYTHON_GC_DEFAULTS"
+
+
+def tune_garbage_collector() -> bool:
+    """Run Python's cyclic garbage collector less often in this process; return True if its thresholds were set.
+
+    Tracing a model allocates millions of short-lived Python objects, and with Python's default
+    thresholds (700, 10, 10) the collector keeps scanning them and everything already alive.
+    The objects alive now (the imported modules, JAX's among them) are frozen (``gc.freeze``: never
+    scanned again) and collections are rarer (:data:`GC_THRESHOLDS`). Measured on this project's
+    2-core machine, in one process (``wedgejax figures --quick --jobs 1``, 2026-12-24): 27.2-27.7 s
+    instead of 29.6-29.7 s (34.2-34.5 CPU-s instead of 36.4-36.5), with a peak of 890 MB instead of
+    836 MB. For the command line's processes (and the test suite) only: importing the package
+    changes nothing. ``WEDGEJAX_PYTHON_GC_DEFAULTS=1`` keeps Python's defaults.
+    """
+    import gc
+
+    if os.environ.get(GC_OFF, "").strip() not in ("", "0"):
+        return False
+    gc.freeze()
+    gc.set_threshold(*GC_THRESHOLDS)
+    return True
+
+
+__all__ = ["FLAG", "GC_OFF", "GC_THRESHOLDS", "OFF", "flag_supported", "tune_garbage_collector",
+           "use_classic_emitters"]
