@@ -55,9 +55,10 @@ _EVALUATING_TRACES = frozenset({"EvalTrace", "JVPTrace", "BatchTrace", "Lineariz
 def _staged() -> bool:
     """Return True where JAX is staging a program around this call (jit, a loop or scan body, ...).
 
-    Walks JAX's current trace and its parents (``jax._src.core.trace_ctx``, the trace stack of JAX
-    0.4.36 and later). Where that is not there, say True: the function then runs as it is, which
-    is right under every transformation, only slower where JAX evaluates as it goes.
+    Walks JAX's current trace and its parents (``jax._src.core.trace_ctx``: JAX's trace stack since
+    its tracing became stackless; checked with jax 0.10 by tests/test_compiled.py). Where that is
+    not there, say True: the function then runs as it is, which is right under every
+    transformation, only slower where JAX evaluates as it goes.
     """
     try:
         from jax._src import core
