@@ -318,8 +318,11 @@ def section_gpu(args) -> dict:
 
 def section_cli_sweep(args) -> dict:
     """``wedgejax sweep --no-state``: points/s with the start-up cancelled (a big minus a small grid)."""
+    import re
     import subprocess
     import tempfile
+
+    repeats = 3  # the start-up's noise is about the size of the big grid's work
 
     cases = [  # (what, family options, theta grid, A grid, small side, big side)
         ("rotational (1,1), with the spectral radius (the default)", [], "1:89", "0.1:45", 300, 3000),
@@ -336,26 +339,39 @@ def section_cli_sweep(args) -> dict:
             if args.quick:
                 small, big = small // 3, big // 3
 
+            reported = []  # the command's own summary: "Computed ... in S s (R points/s ...)"
+
             def call(side, tag, extra=extra, theta=theta, amplitude=amplitude):
                 out = os.path.join(tmp, f"{c}-{tag}-{side}.npz")  # a fresh --out each run
                 cmd = ["wedgejax", "sweep", "--no-state", "--theta", f"{theta}:{side}", "--e", "0.5",
-                       "--amplitude", f"{amplitude}:{side}", "--out", out, "--quiet", "--no-resume", *extra]
+                       "--amplitude", f"{amplitude}:{side}", "--out", out, "--no-resume", *extra]
                 t0 = time.perf_counter()
-                subprocess.run(cmd, check=True, env=env, capture_output=True)
-                return time.perf_counter() - t0
+                done = subprocess.run(cmd, check=True, env=env, capture_output=True, text=True)
+                wall = time.perf_counter() - t0
+                found = re.search(r" in ([0-9.e+-]+) s \(([0-9.e+-]+) points/s", done.stdout)
+                if side == big and found:
+                    reported.append((float(found.group(1)), float(found.group(2))))
+                return wall
 
             call(small, "warm-s")  # fill the compilation cache and the program store: the timed calls are
             call(big, "warm-b")    # second calls, as a user's repeated command
-            t_small = min(call(small, f"s{i}") for i in range(2))
-            t_big = min(call(big, f"b{i}") for i in range(2))
+            reported.clear()
+            t_small = min(call(small, f"s{i}") for i in range(repeats))
+            t_big = min(call(big, f"b{i}") for i in range(repeats))
             points = big * big - small * small
+            best = min(reported) if reported else (None, None)
             rows.append(row(f"`wedgejax sweep --no-state`, {what}: {big}² minus {small}²", points, None,
-                            t_big - t_small, wall_small_s=t_small, wall_big_s=t_big))
-            print(_fmt(rows[-1]), flush=True)
-    notes = ["Each command a fresh process with a warm compilation cache and program store (`XDG_CACHE_HOME` in a "
-             "temporary folder, filled by a first call of each size); best of two; the difference of the two grids "
-             "cancels the start-up (importing JAX, loading the programs, writing the file's header). "
-             "`wall_small_s` in results.json is the whole second call of the small grid."]
+                            t_big - t_small, wall_small_s=t_small, wall_big_s=t_big,
+                            case=what, command_sweep_s=best[0], command_points_per_s=best[1]))
+            print(_fmt(rows[-1]), f"(the command's own report: {best[1]} points/s)", flush=True)
+    notes = [f"Each command a fresh process with a warm compilation cache and program store (`XDG_CACHE_HOME` in a "
+             f"temporary folder, filled by a first call of each size); best of {repeats}; the difference of the two "
+             "grids cancels the start-up (importing JAX, loading the programs, writing the file's header), "
+             "which varies by some tenths of a second from one call to the next on this machine. "
+             "`wall_small_s` in results.json is the whole second call of the small grid.",
+             "The rate each big call reports itself (its summary line: the blocks computed and stored; start-up, "
+             "loading the programs and writing the file not counted), best of "
+             f"{repeats}: " + "; ".join(f"{r['case']}: {_g(r['command_points_per_s'])} points/s" for r in rows) + "."]
     return {"rows": rows, "notes": notes}
 
 
